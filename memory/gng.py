@@ -1,0 +1,632 @@
+"""Growing Neural Gas with provenance: one robot's visual memory (paper, section 2).
+
+Fritzke's GNG, Algorithm 1 of the paper, learning online one input vector at a time.
+Each node keeps, beside its reference vector, a provenance vector on the simplex over
+named sources ("robot1", ..., "noise") that is moved by the same rule and rate as the
+reference vector, so that the share of the memory that came from each source is known
+exactly (DESIGN.md, "Provenance").
+
+Storage, chosen for speed (the nearest-node search dominates):
+
+* every node lives in a slot of a preallocated ``(max_nodes, dim + S)`` float32 matrix
+  whose row is ``[reference vector | provenance]``; one in-place update moves both,
+  which makes "same rule and rate" true by construction;
+* squared norms of the reference vectors are cached (float64), so the winner search is
+  one matrix-vector product: ``|w|^2 - 2 w.x`` ranks nodes like ``|x - w|^2``; a free
+  slot has norm +inf and never wins;
+* the graph is an adjacency dict per slot (``{neighbour slot: edge age}``), because the
+  winner has only a few edges and Python dict operations on them cost less than numpy
+  calls on tiny arrays;
+* errors are a float64 array per slot, -inf on free slots, so that ``argmax`` finds
+  the largest-error live node directly.
+
+The public attributes (``weights_``, ``provenance_``, ``errors_``, ``edges_``,
+``edge_ages_``) are copies compacted to the live nodes, numbered 0..z-1 in slot order.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import math
+import os
+from typing import Any, Sequence
+
+import numpy as np
+
+from .memfile import MEMORY_FORMAT_VERSION, load_memory_arrays, write_npz_atomic
+from .params import GNGParams
+
+__all__ = ["GrowingNeuralGas", "NOISE_SOURCE", "connected_components"]
+
+#: Name of the source of the two random start nodes.
+NOISE_SOURCE = "noise"
+
+#: Tolerance on the sum of a provenance vector given to partial_fit.
+PROVENANCE_TOLERANCE = 1e-4
+
+# Provenance rows are renormalised every this many learning steps: each update is a
+# convex combination, so rows stay non-negative exactly and their sums drift from 1
+# only by float32 rounding; renormalising now and then keeps them within ~1e-6.
+_RENORMALISE_EVERY = 32
+
+
+def _as_generator(random_state: Any) -> np.random.Generator:
+    """A Generator from an int, a SeedSequence, a Generator or None (fresh entropy)."""
+    if isinstance(random_state, np.random.Generator):
+        return random_state
+    if isinstance(random_state, bool):
+        raise ValueError(f"random_state must be an int, SeedSequence or Generator, got {random_state!r}")
+    if random_state is None or isinstance(random_state, (int, np.integer, np.random.SeedSequence)):
+        return np.random.default_rng(random_state)
+    raise ValueError(
+        f"random_state must be an int, SeedSequence or Generator, got {type(random_state).__name__}"
+    )
+
+
+def connected_components(n_nodes: int, edges: np.ndarray) -> list[np.ndarray]:
+    """Connected components of an undirected graph.
+
+    Args:
+        n_nodes: number of nodes, numbered 0..n_nodes-1.
+        edges: int [E, 2] node index pairs.
+
+    Returns:
+        list of int64 arrays of node indices, each sorted, the list ordered by each
+        component's smallest node index (so the order is deterministic).
+    """
+    neighbours: list[list[int]] = [[] for _ in range(n_nodes)]
+    for a, b in np.asarray(edges, dtype=np.int64).reshape(-1, 2).tolist():
+        neighbours[a].append(b)
+        neighbours[b].append(a)
+    seen = [False] * n_nodes
+    components = []
+    for start in range(n_nodes):  # ascending start: components come out sorted by min
+        if seen[start]:
+            continue
+        seen[start] = True
+        stack, members = [start], []
+        while stack:
+            node = stack.pop()
+            members.append(node)
+            for other in neighbours[node]:
+                if not seen[other]:
+                    seen[other] = True
+                    stack.append(other)
+        components.append(np.array(sorted(members), dtype=np.int64))
+    return components
+
+
+class GrowingNeuralGas:
+    """Online Growing Neural Gas over ``dim``-d vectors, each node with its provenance.
+
+    Follows scikit-learn's estimator conventions: hyper-parameters are the constructor
+    arguments, stored as given; learned state is in attributes with a trailing
+    underscore; :meth:`partial_fit` learns one input and returns ``self``. Unlike a
+    scikit-learn estimator the memory exists from construction (Algorithm 1 starts from
+    two random nodes), so a robot that has seen nothing can already share a keyframe.
+
+    Args:
+        dim: input dimension (4800 for an 80x60 grey image).
+        sources: names of the provenance sources, in column order; must include
+            ``"noise"``, the source of the two random start nodes.
+        params: hyper-parameters; the default is the paper's experiment settings.
+        random_state: int, ``numpy.random.SeedSequence`` or ``numpy.random.Generator``
+            for the two start nodes (uniform [0, 1)); no randomness is used after
+            construction. None draws fresh entropy (not reproducible).
+
+    Learned attributes (copies, compacted to the z live nodes, indices 0..z-1):
+        weights_: float32 [z, dim] reference vectors, in input units.
+        provenance_: float32 [z, S] provenance, rows non-negative summing to 1.
+        errors_: float64 [z] accumulated squared-distance errors.
+        edges_: int64 [E, 2] node index pairs (i < j), lexicographically sorted.
+        edge_ages_: int64 [E] edge ages, in learning steps.
+        n_nodes_: z.  n_inputs_: inputs given to partial_fit (skipped ones included).
+        n_skipped_: inputs skipped by the frame skipping.
+    """
+
+    def __init__(
+        self,
+        dim: int,
+        sources: Sequence[str],
+        params: GNGParams = GNGParams(),
+        random_state: int | np.random.Generator | np.random.SeedSequence | None = None,
+    ) -> None:
+        self.dim = dim
+        # Kept as a tuple: the column order of provenance must not change under us.
+        self.sources = tuple(sources) if not isinstance(sources, str) else (sources,)
+        self.params = params
+        self.random_state = random_state
+        self._allocate()
+        self._seed_start_nodes(_as_generator(random_state))
+
+    # ------------------------------------------------------------------ set-up
+
+    def _allocate(self) -> None:
+        """Check the hyper-parameters and allocate the (empty) state."""
+        dim, sources, params = self.dim, self.sources, self.params
+        if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+            raise ValueError(f"dim must be a positive int, got {dim!r}")
+        self.dim = dim = int(dim)
+        if not sources or not all(isinstance(s, str) and s for s in sources):
+            raise ValueError(f"sources must be non-empty strings, got {sources!r}")
+        if len(set(sources)) != len(sources):
+            raise ValueError(f"sources has duplicate names: {sources}")
+        if NOISE_SOURCE not in sources:
+            raise ValueError(
+                f"sources must include {NOISE_SOURCE!r} (the start nodes' source), got {sources}"
+            )
+        if not isinstance(params, GNGParams):
+            raise ValueError(f"params must be a GNGParams, got {type(params).__name__}")
+
+        n, s = params.max_nodes, len(sources)
+        self._n_sources = s
+        # Row k = [reference vector of slot k | provenance of slot k].
+        self._rows = np.zeros((n, dim + s), dtype=np.float32)
+        self._w = self._rows[:, :dim]  # views: BLAS handles the row stride
+        self._p = self._rows[:, dim:]
+        self._sq_norms = np.full(n, np.inf)  # +inf: a free slot never wins
+        self._err = np.full(n, -np.inf)  # -inf: a free slot never has the largest error
+        self._adj: list[dict[int, int]] = [{} for _ in range(n)]
+        self._live = np.zeros(n, dtype=bool)
+        self._free = list(range(n))  # a heap: new nodes take the lowest free slot
+        self._n_live = 0
+        self._slots_cache: np.ndarray | None = None
+
+        self.n_inputs_ = 0
+        self.n_skipped_ = 0
+        self._n_steps = 0  # learning steps (inputs not skipped): Algorithm 1 iterations
+        self._prev_winner = -1  # slot of the previous input's winner, for frame skipping
+
+        # Per-input buffers, reused so that a step allocates (almost) nothing.
+        self._xq = np.zeros(dim + s, dtype=np.float32)  # [x | q]
+        self._x = self._xq[:dim]
+        self._q = self._xq[dim:]
+        self._diff = np.zeros(dim + s, dtype=np.float32)
+        self._diff_w = self._diff[:dim]
+        self._dots = np.zeros(n, dtype=np.float32)
+        self._rank = np.zeros(n, dtype=np.float64)
+        self._one_hot = {name: np.eye(s, dtype=np.float32)[i] for i, name in enumerate(sources)}
+        self._source_index = {name: i for i, name in enumerate(sources)}
+
+    def _seed_start_nodes(self, rng: np.random.Generator) -> None:
+        # Algorithm 1, first line: "Set two nodes containing random values, age edge = 0,
+        # error = 0"; provenance all on "noise".
+        start = rng.random((2, self.dim), dtype=np.float32)
+        noise = self._one_hot[NOISE_SOURCE]
+        a = self._new_slot(start[0], noise, 0.0)
+        b = self._new_slot(start[1], noise, 0.0)
+        self._adj[a][b] = 0
+        self._adj[b][a] = 0
+
+    def _new_slot(self, weights: np.ndarray, provenance: np.ndarray, error: float,
+                  sq_norm: float | None = None) -> int:
+        slot = heapq.heappop(self._free)
+        self._w[slot] = weights
+        self._p[slot] = provenance
+        w = self._w[slot]
+        self._sq_norms[slot] = float(w.dot(w)) if sq_norm is None else sq_norm
+        self._err[slot] = error
+        self._live[slot] = True
+        self._n_live += 1
+        self._slots_cache = None
+        return slot
+
+    def _remove_slot(self, slot: int) -> None:
+        """Free an isolated node's slot (its row is left as is; it can never win)."""
+        self._live[slot] = False
+        self._sq_norms[slot] = np.inf
+        self._err[slot] = -np.inf
+        self._adj[slot].clear()
+        heapq.heappush(self._free, slot)
+        self._n_live -= 1
+        self._slots_cache = None
+        if self._prev_winner == slot:
+            self._prev_winner = -1
+
+    # ------------------------------------------------------------------ learning
+
+    def _provenance_vector(self, provenance: Any) -> np.ndarray | list[float]:
+        """Check a provenance argument; a one-hot vector for a source name."""
+        if isinstance(provenance, str):
+            try:
+                return self._one_hot[provenance]
+            except KeyError:
+                raise ValueError(
+                    f"unknown source {provenance!r}; sources are {self.sources}"
+                ) from None
+        q = np.asarray(provenance, dtype=np.float64)
+        if q.shape != (self._n_sources,):
+            raise ValueError(
+                f"provenance has shape {q.shape}, expected ({self._n_sources},): one "
+                f"weight per source {self.sources}"
+            )
+        values = q.tolist()  # S is small: Python arithmetic beats numpy calls here
+        total = math.fsum(values)
+        if not math.isfinite(total):
+            raise ValueError(f"provenance contains NaN or inf: {values}")
+        if min(values) < 0.0:
+            raise ValueError(f"provenance has a negative component: {values}")
+        if abs(total - 1.0) > PROVENANCE_TOLERANCE:
+            raise ValueError(
+                f"provenance sums to {total:.6g}, not 1 (tolerance {PROVENANCE_TOLERANCE})"
+            )
+        return [v / total for v in values]  # exactly on the simplex, up to float32
+
+    def partial_fit(self, x: np.ndarray, provenance: Any) -> "GrowingNeuralGas":
+        """Learn one input: one iteration of Algorithm 1.
+
+        Args:
+            x: (dim,) input vector, any real dtype (e.g. an 80x60 grey image flattened,
+                float in [0, 1]); converted to float32.
+            provenance: (S,) non-negative weights summing to 1 (within 1e-4) in the
+                order of ``sources``, or a source name (all mass on that source).
+
+        Returns:
+            self.
+
+        Raises:
+            ValueError: x of another shape than (dim,) or with NaN/inf; provenance of
+                the wrong length, negative, not summing to 1, or an unknown name.
+        """
+        q = self._provenance_vector(provenance)
+        x_arr = np.asarray(x)
+        if x_arr.shape != (self.dim,):
+            raise ValueError(f"x has shape {x_arr.shape}, expected ({self.dim},)")
+        if x_arr.dtype.kind not in "biuf":
+            raise ValueError(f"x must be real numbers, got dtype {x_arr.dtype}")
+        xv, rows, w, adj = self._x, self._rows, self._w, self._adj
+        params = self.params
+        np.copyto(xv, x_arr, casting="unsafe")  # to float32, into the [x | q] buffer
+        xx = float(xv.dot(xv))  # NaN and inf propagate into the dot product
+        if not math.isfinite(xx):
+            raise ValueError("x contains NaN or inf (or values too large for float32)")
+        self._q[:] = q
+
+        # "from all nodes, find winning node s1 and second best node s2": one GEMV;
+        # |w|^2 - 2 w.x orders nodes as |x - w|^2 does (|x|^2 is common to all).
+        dots, rank = self._dots, self._rank
+        np.matmul(w, xv, out=dots)
+        np.multiply(dots, -2.0, out=rank)
+        np.add(rank, self._sq_norms, out=rank)
+        s1 = int(rank.argmin())  # ties: the lowest slot, deterministically
+        r1 = rank[s1]
+        rank[s1] = np.inf
+        s2 = int(rank.argmin())
+        rank[s1] = r1
+
+        # Squared distance to the winner, exactly (not from the cancelling form above).
+        diff, diff_w = self._diff, self._diff_w
+        row1 = rows[s1]
+        np.subtract(self._xq, row1, out=diff)  # [x - w_s1 | q - p_s1]
+        d2 = float(diff_w.dot(diff_w))
+
+        # The paper's frame skipping (section 2, first adaptation): the same winner as
+        # for the previous input and close to it: no learning at all.
+        self.n_inputs_ += 1
+        if params.skip_same_winner and s1 == self._prev_winner and d2 < params.skip_distance:
+            self.n_skipped_ += 1
+            return self
+        self._prev_winner = s1
+        self._n_steps += 1
+
+        eps_b, eps_n = params.eps_b, params.eps_n
+        n1 = adj[s1]
+        # "increase the age of all the edges from s1 to its topological neighbours"
+        for j in n1:
+            age = n1[j] + 1
+            n1[j] = age
+            adj[j][s1] = age
+
+        # "update the error of s1": add the squared distance before moving.
+        self._err[s1] += d2
+
+        # "move s1 and its neighbors towards x": w += eps (x - w), and the provenance
+        # p += eps (q - p) in the same row by the same rate (DESIGN.md, "Provenance").
+        np.multiply(diff, eps_b, out=diff)
+        np.add(row1, diff, out=row1)
+        w1 = w[s1]
+        self._sq_norms[s1] = float(w1.dot(w1))
+        if n1 and eps_n > 0.0:
+            sq_norms, xq = self._sq_norms, self._xq
+            a, b = 2.0 * eps_n, eps_n * eps_n
+            for j in n1:
+                row = rows[j]
+                np.subtract(xq, row, out=diff)
+                np.multiply(diff, eps_n, out=diff)
+                np.add(row, diff, out=row)
+                # |w + e(x - w)|^2 from the GEMV's w.x, no pass over the row: the
+                # update contracts earlier rounding, so the cache does not drift.
+                n_old, wx = sq_norms[j], float(dots[j])
+                sq_norms[j] = n_old + a * (wx - n_old) + b * (xx - 2.0 * wx + n_old)
+
+        # "if s1 and s2 are connected by an edge, set the age of the edge to 0, else
+        # create an edge between them": one assignment does both.
+        n1[s2] = 0
+        adj[s2][s1] = 0
+
+        # "if edges are older than age threshold then remove edges"; "remove isolated
+        # neurons". Only s1's edges aged this step and every other edge was within the
+        # threshold already, so only they can expire and only s1's neighbours can be
+        # left isolated (s1 keeps its edge to s2).
+        expired = [j for j, age in n1.items() if age > params.max_edge_age]
+        for j in expired:
+            del n1[j]
+            del adj[j][s1]
+            if not adj[j]:
+                self._remove_slot(j)
+
+        # "if (current iteration is a multiple of lambda) and (maximum node count =
+        # false)": insert a node between the largest-error node and its neighbour.
+        if self._n_steps % params.insert_every == 0 and self._n_live < params.max_nodes:
+            self._insert_node()
+
+        # "decrease error value of all nodes" (free slots stay at -inf).
+        np.multiply(self._err, 1.0 - params.error_decay, out=self._err)
+
+        if self._n_steps % _RENORMALISE_EVERY == 0:
+            self._renormalise_provenance()
+        return self
+
+    def _insert_node(self) -> None:
+        err, adj, rows = self._err, self._adj, self._rows
+        # "find node u with largest error" (ties: lowest slot).
+        u = int(err.argmax())
+        nu = adj[u]
+        if not nu:
+            # u has no neighbour to insert towards. Isolated nodes were removed just
+            # before, so this only happens for a memory loaded from a file that holds
+            # isolated nodes: the insertion is skipped for this iteration.
+            return
+        # "for all neighbors of u do find node v with largest error" (ties: lowest slot).
+        v = max(nu, key=lambda j: (err[j], -j))
+        # "insert a new node r between u and v": halfway, weights and provenance (the
+        # mean of two simplex rows is on the simplex).
+        r = heapq.heappop(self._free)
+        row_r = rows[r]
+        np.add(rows[u], rows[v], out=row_r)
+        np.multiply(row_r, 0.5, out=row_r)
+        w_r = self._w[r]
+        self._sq_norms[r] = float(w_r.dot(w_r))
+        self._live[r] = True
+        self._n_live += 1
+        self._slots_cache = None
+        # "create edges between u and r, and v and r"; "remove edge between u and v".
+        del nu[v]
+        del adj[v][u]
+        nu[r] = 0
+        adj[v][r] = 0
+        adj[r][u] = 0
+        adj[r][v] = 0
+        # "decrease the error variables of u and v"; "set the error of node r" to u's
+        # new error (Fritzke).
+        err[u] *= self.params.alpha
+        err[v] *= self.params.alpha
+        err[r] = err[u]
+
+    def _renormalise_provenance(self) -> None:
+        slots = self._slots()
+        block = self._p[slots].astype(np.float64)
+        block /= block.sum(axis=1, keepdims=True)
+        self._p[slots] = block
+
+    # ------------------------------------------------------------------ reading
+
+    def _slots(self) -> np.ndarray:
+        """Slots of the live nodes, ascending: node index i lives in slot _slots()[i]."""
+        if self._slots_cache is None:
+            self._slots_cache = np.flatnonzero(self._live)
+        return self._slots_cache
+
+    @property
+    def n_nodes_(self) -> int:
+        """Number of nodes z."""
+        return self._n_live
+
+    @property
+    def weights_(self) -> np.ndarray:
+        """float32 [z, dim] reference vectors (a copy)."""
+        return self._w[self._slots()]
+
+    @property
+    def provenance_(self) -> np.ndarray:
+        """float32 [z, S] provenance of each node over ``sources`` (a copy)."""
+        return self._p[self._slots()]
+
+    @property
+    def errors_(self) -> np.ndarray:
+        """float64 [z] accumulated error of each node, in squared input units (a copy)."""
+        return self._err[self._slots()]
+
+    def _edge_list(self) -> tuple[np.ndarray, np.ndarray]:
+        slots = self._slots()
+        index = {int(s): i for i, s in enumerate(slots.tolist())}
+        pairs, ages = [], []
+        for s in slots.tolist():  # ascending slot = ascending node index
+            for t in sorted(self._adj[s]):
+                if t > s:
+                    pairs.append((index[s], index[t]))
+                    ages.append(self._adj[s][t])
+        return (np.array(pairs, dtype=np.int64).reshape(-1, 2),
+                np.array(ages, dtype=np.int64))
+
+    @property
+    def edges_(self) -> np.ndarray:
+        """int64 [E, 2] edges as node index pairs (i < j), sorted."""
+        return self._edge_list()[0]
+
+    @property
+    def edge_ages_(self) -> np.ndarray:
+        """int64 [E] age of each edge of ``edges_``, in learning steps."""
+        return self._edge_list()[1]
+
+    def dominant_source(self) -> np.ndarray:
+        """int64 [z] index into ``sources`` of each node's largest provenance component.
+
+        A node "originates from" that source (DESIGN.md); ties go to the first source.
+        """
+        return np.argmax(self.provenance_, axis=1).astype(np.int64)
+
+    def clusters(self) -> list[np.ndarray]:
+        """The connected components of the graph: int64 arrays of node indices.
+
+        Each array is sorted; the list is ordered by smallest node index.
+        """
+        return connected_components(self._n_live, self.edges_)
+
+    def keyframe(self, c: int) -> tuple[np.ndarray, np.ndarray]:
+        """Keyframe of cluster ``c`` (an index into :meth:`clusters`).
+
+        Returns:
+            (vector, provenance): float32 (dim,) mean of the cluster's reference
+            vectors, and float32 (S,) mean of their provenance (on the simplex).
+        """
+        clusters = self.clusters()
+        if isinstance(c, bool) or not isinstance(c, (int, np.integer)):
+            raise TypeError(f"cluster index must be an int, got {c!r}")
+        if not -len(clusters) <= c < len(clusters):
+            raise IndexError(f"cluster {c} does not exist: the memory has {len(clusters)}")
+        slots = self._slots()[clusters[c]]
+        vector = self._w[slots].mean(axis=0, dtype=np.float64)
+        prov = self._p[slots].mean(axis=0, dtype=np.float64)
+        prov /= prov.sum()
+        return vector.astype(np.float32), prov.astype(np.float32)
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """Index of the nearest node (squared Euclidean distance) of each row of X.
+
+        Args:
+            X: (n, dim) or (dim,) inputs.
+
+        Returns:
+            int64 (n,) node indices (n = 1 for a single vector).
+        """
+        X = np.asarray(X)
+        if X.ndim == 1:
+            X = X[None, :]
+        if X.ndim != 2 or X.shape[1] != self.dim:
+            raise ValueError(f"X has shape {X.shape}, expected (n, {self.dim})")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("X contains NaN or inf")
+        weights = self.weights_.astype(np.float64)
+        sq = np.einsum("ij,ij->i", weights, weights)
+        out = np.empty(len(X), dtype=np.int64)
+        for start in range(0, len(X), 512):  # chunks bound the float64 temporaries
+            chunk = X[start:start + 512].astype(np.float64)
+            out[start:start + 512] = np.argmin(sq[None, :] - 2.0 * chunk @ weights.T, axis=1)
+        return out
+
+    def __repr__(self) -> str:
+        return (f"GrowingNeuralGas(dim={self.dim}, sources={self.sources}, "
+                f"params={self.params!r}, random_state={self.random_state!r})")
+
+    # ------------------------------------------------------------------ files
+
+    def save(self, path: str | os.PathLike, own: str = "") -> None:
+        """Write the memory file (see :mod:`memory.memfile`), atomically.
+
+        Args:
+            path: file to write, used as given (conventionally ``robot<i>_memory.npz``).
+            own: the owning robot's source name, "" for a blind robot or none.
+        """
+        if not isinstance(own, str) or (own and (own not in self.sources or own == NOISE_SOURCE)):
+            raise ValueError(
+                f"own must be '' or a robot source among {self.sources}, got {own!r}"
+            )
+        slots = self._slots()
+        edges, ages = self._edge_list()
+        index = np.full(self.params.max_nodes, -1, dtype=np.int64)
+        index[slots] = np.arange(len(slots))
+        prev = int(index[self._prev_winner]) if self._prev_winner >= 0 else -1
+        arrays = {
+            "format_version": np.array(MEMORY_FORMAT_VERSION, dtype=np.int64),
+            "weights": self._w[slots],
+            "provenance": self._p[slots],
+            "sources": np.array(self.sources, dtype=np.str_),
+            "edges": edges,
+            "edge_ages": ages,
+            "errors": self._err[slots],
+            "own": np.array(own, dtype=np.str_),
+            "params": np.array(json.dumps(self.params.to_dict()), dtype=np.str_),
+            "state_slots": slots.astype(np.int64),
+            "state_sq_norms": self._sq_norms[slots],
+            "state_counters": np.array([self.n_inputs_, self.n_skipped_, self._n_steps],
+                                       dtype=np.int64),
+            "state_prev_winner": np.array(prev, dtype=np.int64),
+        }
+        write_npz_atomic(path, arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, dim: int | None = None) -> "GrowingNeuralGas":
+        """Read a memory file written by :meth:`save`.
+
+        Args:
+            path: the memory file.
+            dim: if given, the dimension the memory must have (e.g. 4800).
+
+        Returns:
+            a GrowingNeuralGas that holds the same arrays and continues learning exactly
+            as the saved one would (its ``random_state`` is None: nothing random is left
+            to draw). The file's ``own`` is read by :func:`load_memory_arrays`.
+
+        Raises:
+            ValueError: not a memory file, another format version or dimension, or
+                contents inconsistent with the parameters.
+        """
+        arrays = load_memory_arrays(path, dim=dim)
+        params = GNGParams.from_dict(arrays["params"])
+        weights, sources = arrays["weights"], arrays["sources"]
+        z = len(weights)
+        if z < 2:
+            raise ValueError(f"{path}: a memory needs at least 2 nodes, the file has {z}")
+        if z > params.max_nodes:
+            raise ValueError(f"{path}: {z} nodes but max_nodes is {params.max_nodes}")
+        ages = arrays["edge_ages"]
+        if ages.size and (ages.min() < 0 or ages.max() > params.max_edge_age):
+            raise ValueError(f"{path}: edge ages must be in 0..{params.max_edge_age}")
+        prov = arrays["provenance"]
+        if prov.size and (prov.min() < 0 or np.abs(prov.sum(axis=1) - 1).max() > PROVENANCE_TOLERANCE):
+            raise ValueError(f"{path}: provenance rows must be non-negative and sum to 1")
+
+        self = cls.__new__(cls)
+        self.dim, self.sources, self.params, self.random_state = (
+            weights.shape[1], sources, params, None)
+        self._allocate()
+        slots = arrays.get("state_slots", np.arange(z, dtype=np.int64))
+        slots = np.asarray(slots, dtype=np.int64)
+        if (slots.shape != (z,) or slots.min() < 0 or slots.max() >= params.max_nodes
+                or np.any(np.diff(slots) <= 0)):
+            raise ValueError(f"{path}: 'state_slots' must be {z} ascending slots < max_nodes")
+        sq_norms = arrays.get("state_sq_norms")
+        if sq_norms is None:
+            sq_norms = np.einsum("ij,ij->i", weights.astype(np.float64), weights.astype(np.float64))
+        elif np.asarray(sq_norms).shape != (z,):
+            raise ValueError(f"{path}: 'state_sq_norms' must have shape ({z},)")
+        self._w[slots] = weights
+        self._p[slots] = prov
+        self._sq_norms[slots] = sq_norms
+        self._err[slots] = arrays["errors"]
+        self._live[slots] = True
+        self._n_live = z
+        self._free = sorted(set(range(params.max_nodes)) - set(slots.tolist()))
+        heapq.heapify(self._free)
+        seen = set()
+        for (i, j), age in zip(arrays["edges"].tolist(), ages.tolist()):
+            a, b = int(slots[i]), int(slots[j])
+            if (min(a, b), max(a, b)) in seen:
+                raise ValueError(f"{path}: edge ({i}, {j}) appears twice")
+            seen.add((min(a, b), max(a, b)))
+            self._adj[a][b] = age
+            self._adj[b][a] = age
+        if "state_counters" in arrays:
+            counters = np.asarray(arrays["state_counters"]).tolist()
+            if len(counters) != 3:
+                raise ValueError(f"{path}: 'state_counters' must hold 3 integers")
+            self.n_inputs_, self.n_skipped_, self._n_steps = (int(c) for c in counters)
+        if "state_prev_winner" in arrays:
+            prev = int(arrays["state_prev_winner"])
+            if not -1 <= prev < z:
+                raise ValueError(f"{path}: 'state_prev_winner' must be -1 or a node index")
+            self._prev_winner = int(slots[prev]) if prev >= 0 else -1
+        return self
+

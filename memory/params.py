@@ -1,0 +1,109 @@
+"""Hyper-parameters of the Growing Neural Gas memory.
+
+Defaults are the paper's experiment settings (Grech et al., section 4): at most 50
+nodes, a node inserted every 5 inputs, winner rate 0.95, neighbour rate 0.001, edges
+older than 2 removed, every error multiplied by 1 - 0.005 per input. ``alpha`` is not
+given in the paper; 0.5 is Fritzke's default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+__all__ = ["GNGParams"]
+
+
+def _is_int(value: Any) -> bool:
+    # bool is an int subclass; a flag is never a valid count.
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+@dataclass(frozen=True)
+class GNGParams:
+    """Hyper-parameters of :class:`memory.GrowingNeuralGas` (Algorithm 1 of the paper).
+
+    Attributes:
+        max_nodes: largest number of nodes; insertion stops there (``>= 2``).
+        insert_every: lambda, insert a node every this many learning steps (``>= 1``).
+        eps_b: rate at which the winner s1 moves towards the input, in (0, 1].
+        eps_n: rate at which the winner's topological neighbours move, in [0, 1].
+        max_edge_age: edges older than this many steps (age > max_edge_age) are
+            removed (``>= 0``).
+        alpha: the errors of u and v are multiplied by alpha on insertion, in [0, 1].
+        error_decay: every error is multiplied by ``1 - error_decay`` per learning
+            step, in [0, 1).
+        skip_same_winner: the paper's optional frame skipping (section 2): skip an
+            input entirely (no learning at all) when its winner is the node that won
+            the previous input and its squared distance to it is below
+            ``skip_distance``. Off by default.
+        skip_distance: squared Euclidean distance threshold of the frame skipping, in
+            input units squared. For 4800-d images in [0, 1], 1.0 is a root mean
+            square pixel difference of about 0.014.
+    """
+
+    max_nodes: int = 50
+    insert_every: int = 5
+    eps_b: float = 0.95
+    eps_n: float = 0.001
+    max_edge_age: int = 2
+    alpha: float = 0.5
+    error_decay: float = 0.005
+    skip_same_winner: bool = False
+    skip_distance: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_nodes", "insert_every", "max_edge_age"):
+            if not _is_int(getattr(self, name)):
+                raise ValueError(f"GNGParams.{name} must be an int, got {getattr(self, name)!r}")
+        if self.max_nodes < 2:
+            raise ValueError(f"GNGParams.max_nodes must be >= 2, got {self.max_nodes}")
+        if self.insert_every < 1:
+            raise ValueError(f"GNGParams.insert_every must be >= 1, got {self.insert_every}")
+        if self.max_edge_age < 0:
+            raise ValueError(f"GNGParams.max_edge_age must be >= 0, got {self.max_edge_age}")
+        if not isinstance(self.skip_same_winner, bool):
+            raise ValueError(
+                f"GNGParams.skip_same_winner must be a bool, got {self.skip_same_winner!r}"
+            )
+        # Rates are stored as floats so that a JSON round trip compares equal.
+        limits = {
+            "eps_b": (0.0, 1.0, False, True),
+            "eps_n": (0.0, 1.0, True, True),
+            "alpha": (0.0, 1.0, True, True),
+            "error_decay": (0.0, 1.0, True, False),
+            "skip_distance": (0.0, math.inf, True, False),
+        }
+        for name, (lo, hi, lo_closed, hi_closed) in limits.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"GNGParams.{name} must be a number, got {value!r}")
+            value = float(value)
+            ok = (
+                math.isfinite(value)
+                and (value >= lo if lo_closed else value > lo)
+                and (value <= hi if hi_closed else value < hi)
+            )
+            if not ok:
+                interval = f"{'[' if lo_closed else '('}{lo}, {hi}{']' if hi_closed else ')'}"
+                raise ValueError(f"GNGParams.{name} must be in {interval}, got {value}")
+            object.__setattr__(self, name, value)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The parameters as a plain dict of JSON types."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "GNGParams":
+        """Parameters from :meth:`to_dict` output; missing fields take their defaults.
+
+        Raises:
+            ValueError: an unknown field, or a value out of range.
+        """
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown GNGParams field(s): {', '.join(unknown)}")
+        return cls(**dict(data))

@@ -1,0 +1,171 @@
+"""The running campus: physics, patrol controllers and onboard cameras, tick by tick.
+
+``CampusSim(config).frames()`` yields, for every tick (1/fps seconds), one ``Frame`` per
+robot: its id, area, time, pose (x, y, yaw) and the camera's RGB image. Everything random
+comes from ``config.seed`` through ``numpy.random.SeedSequence``: child 0 of the run seed
+for the simulation; within it, stream 0 for the campus (parked cars, light) and stream
+``robot_id`` for that robot's patrol, so adding a robot never changes another's patrol.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sim.config import PREPROCESSED_SHAPE, ROBOT_AREAS, SimConfig
+from sim.gl import renderer_string, setup_gl
+from sim.patrol import PurePursuit
+
+
+@dataclass
+class Frame:
+    robot: int
+    area: str
+    t: float
+    pose: np.ndarray          # (3,) float64: x, y (m, campus frame), yaw (rad)
+    rgb: np.ndarray | None    # (H, W, 3) uint8 at render size, None when not rendered
+
+
+def preprocess(rgb: np.ndarray) -> np.ndarray:
+    """RGB (H, W, 3) uint8 -> grey (60, 80) uint8, area-averaged as the design specifies."""
+    grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    h, w = PREPROCESSED_SHAPE
+    return cv2.resize(grey, (w, h), interpolation=cv2.INTER_AREA)
+
+
+def to_float(frames: np.ndarray) -> np.ndarray:
+    """uint8 grey frames -> float32 in [0, 1], flattened to 4800-d vectors for learning."""
+    frames = np.asarray(frames)
+    return (frames.reshape(*frames.shape[:-2], -1).astype(np.float32)) / np.float32(255.0)
+
+
+def simulation_streams(config: SimConfig) -> dict:
+    """The generators of a run: 'campus' and one per robot id (1-5, whether simulated or not)."""
+    children = config.seed_sequence().spawn(1 + len(ROBOT_AREAS))
+    streams = {"campus": np.random.default_rng(children[0])}
+    for robot_id in ROBOT_AREAS:
+        streams[robot_id] = np.random.default_rng(children[robot_id])
+    return streams
+
+
+class CampusSim:
+    """Headless campus simulation.
+
+    render: robot ids whose cameras are rendered (default: all of ``config.robots``; an
+    empty tuple runs physics only, for route checks). Rendering of other robots is skipped
+    but their physics runs, so splitting the cameras over processes changes no frame.
+    """
+
+    def __init__(self, config: SimConfig, render=None):
+        config.validate()
+        self.config = config
+        self.render_ids = tuple(config.robots if render is None else render)
+        # The backend is chosen before mujoco (and dm_control, which imports it) loads.
+        self.gl_backend = setup_gl(config.camera.gl)
+        import mujoco
+
+        from sim.world import AREA_GROUPS, Campus, Robot
+
+        self._mujoco = mujoco
+        streams = simulation_streams(config)
+        self.campus = Campus(config, streams["campus"])
+        self.model = self.campus.compile()
+        self.data = mujoco.MjData(self.model)
+        self.robot_ids = tuple(config.robots)
+        self._qpos = {}
+        self._chassis = {}
+        self._act = {}
+        self.controllers = {}
+        for rid in self.robot_ids:
+            # The free joint sits on the attachment frame, the chassis' root body.
+            chassis = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"robot{rid}/chassis")
+            jnt = self.model.body_jntadr[self.model.body_rootid[chassis]]
+            self._chassis[rid] = chassis
+            self._qpos[rid] = self.model.jnt_qposadr[jnt]
+            self._act[rid] = (
+                mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"robot{rid}/left"),
+                mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"robot{rid}/right"),
+            )
+            self.controllers[rid] = PurePursuit(self.campus.route(rid), config.patrol, streams[rid],
+                                                Robot.wheel_radius, Robot.track)
+        mujoco.mj_forward(self.model, self.data)
+        self.renderer = None
+        self.renderer_name = None
+        if self.render_ids:
+            cam = config.camera
+            self.renderer = mujoco.Renderer(self.model, cam.height, cam.width)
+            # One scene option per robot: its camera draws its own area's group only.
+            self.scene_options = {}
+            for rid in self.render_ids:
+                opt = mujoco.MjvOption()
+                opt.geomgroup[:] = 0
+                opt.geomgroup[AREA_GROUPS[ROBOT_AREAS[rid]]] = 1
+                self.scene_options[rid] = opt
+            self.renderer_name = renderer_string()
+        self.tick = 0
+        self._control_every = max(1, int(round(1.0 / (config.patrol.control_hz * config.timestep))))
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def time(self) -> float:
+        return self.tick / self.config.fps
+
+    def pose(self, rid: int) -> np.ndarray:
+        a = self._qpos[rid]
+        x, y = self.data.qpos[a], self.data.qpos[a + 1]
+        w, qx, qy, qz = self.data.qpos[a + 3:a + 7]
+        yaw = math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        return np.array([x, y, yaw], dtype=np.float64)
+
+    def physics_ok(self) -> bool:
+        return bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
+
+    def upright(self, rid: int) -> float:
+        """z component of the chassis' up axis: 1 upright, below 0.9 tipping over."""
+        return float(self.data.xmat[self._chassis[rid]][8])
+
+    # ------------------------------------------------------------------ stepping
+
+    def capture(self) -> list[Frame]:
+        """One frame per robot at the current tick (the camera poses are current: mj_forward
+        ran after the last step, since kinematics alone leaves cameras at their old pose)."""
+        frames = []
+        for rid in self.robot_ids:
+            rgb = None
+            if rid in self.render_ids:
+                self.renderer.update_scene(self.data, camera=f"robot{rid}/eye", scene_option=self.scene_options[rid])
+                rgb = self.renderer.render().copy()
+            frames.append(Frame(rid, ROBOT_AREAS[rid], self.time, self.pose(rid), rgb))
+        return frames
+
+    def advance(self) -> None:
+        """Run the physics and the controllers for one tick (1/fps seconds)."""
+        mujoco, m, d = self._mujoco, self.model, self.data
+        dt_control = self._control_every * m.opt.timestep
+        for step in range(self.config.steps_per_frame):
+            if step % self._control_every == 0:
+                for rid in self.robot_ids:
+                    x, y, yaw = self.pose(rid)
+                    left, right = self.controllers[rid].command(d.time, dt_control, x, y, yaw)
+                    d.ctrl[self._act[rid][0]] = left
+                    d.ctrl[self._act[rid][1]] = right
+            mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        if not self.physics_ok():
+            raise FloatingPointError(f"physics diverged (NaN) at t={d.time:.2f}s; try a smaller --timestep")
+        self.tick += 1
+
+    def frames(self, n: int):
+        """Yield ``n`` ticks, each the list of this tick's frames."""
+        for _ in range(n):
+            yield self.capture()
+            self.advance()
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None

@@ -1,0 +1,466 @@
+"""The campus as composable PyMJCF models: a robot, five areas, the campus that attaches them.
+
+Each part is a small Python object owning its ``mjcf.RootElement`` (dm_control's PyMJCF);
+attaching prefixes every name with the part's model name (``robot1/eye``,
+``car_park/car_3``), so nothing collides and adding an area is one class and one line.
+
+Coordinates: every area is built in its own frame, x along its length from 0, y across
+it centred on 0, the floor's top at z = 0; the campus places each frame at an origin.
+Only the invisible ground plane collides (with wheels and caster): walls and landmarks are
+visual, which keeps the physics cheap and a robot that strays is seen by the route checks
+rather than stopped by a wall.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from dm_control import mjcf
+
+from sim.config import CameraConfig, SimConfig
+from sim.textures import texture_path
+
+VISUAL = dict(contype=0, conaffinity=0)   # seen, never touched
+HIDDEN_GROUP = 3                         # geoms in this group are not rendered
+# Each area's geoms (and its robot's) are in a geom group of their own, and a camera draws
+# only its own area's group. The areas are walled off from one another (buildings, walls,
+# hedges, tree lines), so this is culling, not a change of what a camera could see; on a
+# software renderer the cost of a render is mostly per geom, so it saves about 5x.
+AREA_GROUPS = {"corridor_a": 0, "corridor_b": 1, "passageway": 2, "car_park": 4, "road": 5}
+
+
+def _texture(model: mjcf.RootElement, name: str, repeat=(1, 1), uniform=False, emission=0.0, rgba=None,
+             material: str | None = None):
+    """A material (named ``material``, default ``<name>_mat``) of a generated texture in assets/."""
+    tex = model.find("texture", name) or model.asset.add("texture", name=name, type="2d",
+                                                         file=str(texture_path(name)))
+    kwargs = dict(name=material or f"{name}_mat", texture=tex, texrepeat=list(repeat), texuniform=uniform,
+                  emission=emission, specular=0.1, shininess=0.1)
+    if rgba is not None:
+        kwargs["rgba"] = list(rgba)
+    return model.asset.add("material", **kwargs)
+
+
+def _box(parent, name, pos, half, material=None, rgba=None, euler=None):
+    kwargs = dict(name=name, type="box", pos=list(pos), size=list(half), **VISUAL)
+    if material is not None:
+        kwargs["material"] = material
+    if rgba is not None:
+        kwargs["rgba"] = list(rgba)
+    if euler is not None:
+        kwargs["euler"] = list(euler)
+    return parent.add("geom", **kwargs)
+
+
+def _cylinder(parent, name, pos, radius, half_height, material=None, rgba=None):
+    kwargs = dict(name=name, type="cylinder", pos=list(pos), size=[radius, half_height], **VISUAL)
+    if material is not None:
+        kwargs["material"] = material
+    if rgba is not None:
+        kwargs["rgba"] = list(rgba)
+    return parent.add("geom", **kwargs)
+
+
+def _sphere(parent, name, pos, radius, material=None, rgba=None):
+    kwargs = dict(name=name, type="sphere", pos=list(pos), size=[radius], **VISUAL)
+    if material is not None:
+        kwargs["material"] = material
+    if rgba is not None:
+        kwargs["rgba"] = list(rgba)
+    return parent.add("geom", **kwargs)
+
+
+def _loop(x0, x1, y_half):
+    """A closed rectangular patrol route: out along -y_half, back along +y_half."""
+    return np.array([[x0, -y_half], [x1, -y_half], [x1, y_half], [x0, y_half]], dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- robot
+
+
+class Robot:
+    """A differential-drive robot: chassis (free joint at attachment), two hinge wheels with
+    velocity actuators, a frictionless ball caster and a forward camera on a mast."""
+
+    wheel_radius = 0.08
+    track = 0.34          # distance between the wheels, m
+    chassis_half = (0.2, 0.13, 0.05)
+
+    def __init__(self, robot_id: int, camera: CameraConfig):
+        self.robot_id = robot_id
+        self.name = f"robot{robot_id}"
+        m = self.mjcf_model = mjcf.RootElement(model=self.name)
+        r = self.wheel_radius
+        chassis = m.worldbody.add("body", name="chassis")
+        chassis.add("geom", name="body", type="box", size=list(self.chassis_half), mass=4.0,
+                    rgba=[0.9, 0.6, 0.1, 1], contype=0, conaffinity=0)
+        chassis.add("geom", name="mast", type="cylinder", size=[0.015, (camera.mount_height - r) / 2],
+                    pos=[0.12, 0, (camera.mount_height - r) / 2], mass=0.2, rgba=[0.2, 0.2, 0.2, 1],
+                    contype=0, conaffinity=0)
+        # Ball caster: frictionless (condim 1) so the wheels alone steer.
+        chassis.add("geom", name="caster", type="sphere", size=[0.03], pos=[-0.15, 0, -(r - 0.03)],
+                    mass=0.1, condim=1, priority=1, rgba=[0.3, 0.3, 0.3, 1])
+        tilt = math.radians(camera.tilt)
+        # MuJoCo cameras look along their -z: x to the robot's right, y up and tilted forward.
+        chassis.add("camera", name="eye", pos=[0.14, 0, camera.mount_height - r],
+                    xyaxes=[0, -1, 0, math.sin(tilt), 0, math.cos(tilt)], fovy=camera.fovy)
+        # Wheels ahead of the centre of mass, caster behind: a stable support triangle.
+        for side, y in (("left", self.track / 2), ("right", -self.track / 2)):
+            wheel = chassis.add("body", name=f"{side}_wheel", pos=[0.1, y, 0])
+            joint = wheel.add("joint", name=side, type="hinge", axis=[0, 1, 0], damping=0.01)
+            wheel.add("geom", name=f"{side}_tyre", type="cylinder", size=[r, 0.02], zaxis=[0, 1, 0],
+                      mass=0.3, friction=[1.2, 0.01, 0.001], rgba=[0.05, 0.05, 0.05, 1])
+            m.actuator.add("velocity", name=side, joint=joint, kv=8.0, ctrlrange=[-15, 15])
+
+
+# --------------------------------------------------------------------------- areas
+
+
+class Area:
+    """One patrolled area: its geometry, landmarks and closed patrol route (local frame)."""
+
+    name = "area"
+    length = 30.0
+    width = 3.0
+
+    def __init__(self, rng: np.random.Generator):
+        self.mjcf_model = mjcf.RootElement(model=self.name)
+        self.route = self.make_route()
+        self.build(self.mjcf_model.worldbody, rng)
+        # Grass to the horizon around every area (seen beyond the outdoor areas' edges).
+        lawn = _texture(self.mjcf_model, "grass", repeat=(0.25, 0.25), uniform=True, material="lawn")
+        _box(self.mjcf_model.worldbody, "lawn", (self.length / 2, 0, -0.03), (150, 150, 0.01), lawn)
+        set_group(self.mjcf_model, AREA_GROUPS[self.name])
+
+    @property
+    def bounds(self):
+        """(x_min, x_max, y_min, y_max) of the drivable floor, local frame."""
+        return (0.0, self.length, -self.width / 2, self.width / 2)
+
+    @classmethod
+    def make_route(cls) -> np.ndarray:
+        raise NotImplementedError
+
+    def build(self, body, rng: np.random.Generator) -> None:
+        raise NotImplementedError
+
+    def floor(self, body, material):
+        _box(body, "floor", (self.length / 2, 0, -0.01), (self.length / 2, self.width / 2, 0.01), material)
+
+
+class Corridor(Area):
+    """An office corridor: walls, ceiling with light panels, doors at intervals."""
+
+    length, width, height = 30.0, 3.0, 2.7
+
+    @classmethod
+    def make_route(cls):
+        return _loop(2.0, 28.0, 0.6)
+
+    def shell(self, body, floor, wall, ceiling_rgba, light_emission):
+        L, W, H = self.length, self.width, self.height
+        self.floor(body, floor)
+        _box(body, "ceiling", (L / 2, 0, H + 0.05), (L / 2 + 0.2, W / 2 + 0.2, 0.05), rgba=ceiling_rgba)
+        for side, y in (("left", W / 2 + 0.05), ("right", -W / 2 - 0.05)):
+            _box(body, f"wall_{side}", (L / 2, y, H / 2), (L / 2 + 0.1, 0.05, H / 2), wall)
+        panel = self.mjcf_model.asset.add("material", name="ceiling_light", rgba=[1, 1, 0.95, 1],
+                                          emission=light_emission)
+        for i, x in enumerate(np.arange(1.5, L, 3.0)):
+            _box(body, f"light_{i}", (x, 0, H - 0.01), (0.6, 0.3, 0.01), panel)
+
+    def door(self, body, name, x, side, material, width=1.0):
+        y = (self.width / 2 - 0.02) * (1 if side == "left" else -1)
+        _box(body, name, (x, y, 1.05), (width / 2, 0.03, 1.05), material)
+
+
+class CorridorA(Corridor):
+    """Robot 1: tiled floor, pale walls, dark doors, notice boards, a window at the end."""
+
+    name = "corridor_a"
+
+    def build(self, body, rng):
+        m = self.mjcf_model
+        floor = _texture(m, "tiles", repeat=(0.5, 0.5), uniform=True)
+        wall = _texture(m, "plaster", repeat=(0.4, 1), uniform=False)
+        door = _texture(m, "door_a")
+        board = _texture(m, "notice_board")
+        window = _texture(m, "window", emission=0.9)
+        self.shell(body, floor, wall, ceiling_rgba=[0.85, 0.85, 0.85, 1], light_emission=0.8)
+        L, W = self.length, self.width
+        for i, x in enumerate((4.0, 9.0, 14.0, 19.0, 24.0)):
+            self.door(body, f"door_{i}", x, "left" if i % 2 == 0 else "right", door)
+        for i, (x, side) in enumerate(((6.5, 1), (11.5, -1), (16.5, 1), (21.5, -1), (26.0, -1))):
+            _box(body, f"board_{i}", (x, side * (W / 2 - 0.02), 1.4), (0.7, 0.02, 0.5), board)
+        # Windows fill the far end; the near end is a dark double door.
+        _box(body, "end_window", (L - 0.01, 0, 1.4), (0.02, W / 2 - 0.1, 1.1), window)
+        _box(body, "end_wall", (-0.05, 0, self.height / 2), (0.05, W / 2, self.height / 2), rgba=[0.6, 0.6, 0.62, 1])
+        _box(body, "end_door_l", (0.02, 0.55, 1.05), (0.02, 0.5, 1.05), door)
+        _box(body, "end_door_r", (0.02, -0.55, 1.05), (0.02, 0.5, 1.05), door)
+        _cylinder(body, "extinguisher", (12.5, W / 2 - 0.15, 0.35), 0.09, 0.3, rgba=[0.8, 0.05, 0.05, 1])
+        _box(body, "bench", (17.5, -(W / 2 - 0.25), 0.22), (0.8, 0.2, 0.22), rgba=[0.25, 0.2, 0.15, 1])
+
+
+class CorridorB(Corridor):
+    """Robot 2: the same geometry on another floor: carpet, light doors, posters, plants,
+    a vending machine, a poster wall at the end."""
+
+    name = "corridor_b"
+
+    def build(self, body, rng):
+        m = self.mjcf_model
+        floor = _texture(m, "carpet", repeat=(1.0, 1.0), uniform=True)
+        wall = _texture(m, "panels", repeat=(0.5, 1), uniform=False)
+        door = _texture(m, "door_b")
+        poster = _texture(m, "poster")
+        vending = _texture(m, "vending", emission=0.6)
+        leaves = _texture(m, "foliage", repeat=(2, 2), uniform=True)
+        self.shell(body, floor, wall, ceiling_rgba=[0.55, 0.55, 0.58, 1], light_emission=0.5)
+        L, W = self.length, self.width
+        for i, x in enumerate((5.0, 11.0, 17.0, 23.0)):
+            self.door(body, f"door_{i}", x, "right" if i % 2 == 0 else "left", door, width=0.9)
+        for i, (x, side) in enumerate(((3.0, 1), (8.0, -1), (14.0, 1), (20.0, -1), (26.0, 1))):
+            _box(body, f"poster_{i}", (x, side * (W / 2 - 0.02), 1.3), (0.35, 0.02, 0.48), poster)
+        for i, (x, side) in enumerate(((7.0, 1), (15.5, -1), (25.0, -1))):
+            y = side * (W / 2 - 0.3)
+            _cylinder(body, f"pot_{i}", (x, y, 0.2), 0.2, 0.2, rgba=[0.15, 0.15, 0.15, 1])
+            _sphere(body, f"plant_{i}", (x, y, 0.75), 0.4, leaves)
+        _box(body, "vending", (12.5, W / 2 - 0.4, 0.9), (0.45, 0.38, 0.9), vending)
+        _box(body, "end_wall_far", (L + 0.05, 0, self.height / 2), (0.05, W / 2, self.height / 2), poster)
+        _box(body, "end_wall_near", (-0.05, 0, self.height / 2), (0.05, W / 2, self.height / 2), rgba=[0.15, 0.17, 0.2, 1])
+
+
+class Passageway(Area):
+    """Robot 3: outside between two buildings: brick walls, paving, sky, bins, bicycle
+    racks, lamp posts."""
+
+    name = "passageway"
+    length, width = 40.0, 8.0
+
+    @classmethod
+    def make_route(cls):
+        return _loop(3.0, 37.0, 1.5)
+
+    def build(self, body, rng):
+        m = self.mjcf_model
+        L, W = self.length, self.width
+        self.floor(body, _texture(m, "paving", repeat=(0.25, 0.25), uniform=True))
+        brick = _texture(m, "brick", repeat=(0.5, 0.5), uniform=True)
+        facade = _texture(m, "facade", repeat=(0.1, 0.1), uniform=True)
+        for side, y in (("left", W / 2 + 0.15), ("right", -W / 2 - 0.15)):
+            _box(body, f"wall_{side}", (L / 2, y, 3.0), (L / 2 + 2, 0.15, 3.0), brick)
+        _box(body, "facade_far", (L + 4, 0, 5.0), (0.5, W / 2 + 3, 5.0), facade)
+        _box(body, "facade_near", (-4, 0, 4.0), (0.5, W / 2 + 3, 4.0), facade)
+        for i, x in enumerate((6.0, 18.0, 30.0)):
+            _cylinder(body, f"bin_{i}", (x, W / 2 - 0.5, 0.5), 0.35, 0.5, rgba=[0.1, 0.25, 0.12, 1])
+            _box(body, f"bin_lid_{i}", (x, W / 2 - 0.5, 1.02), (0.38, 0.38, 0.03), rgba=[0.05, 0.05, 0.05, 1])
+        for rack, x0 in enumerate((10.0, 24.0)):
+            for j in range(6):  # inverted-U stands, seen edge on as dark bars
+                x = x0 + 0.8 * j
+                y = -(W / 2 - 0.6)
+                for k, dy in enumerate((-0.35, 0.35)):
+                    _box(body, f"rack_{rack}_{j}_{k}", (x, y + dy, 0.4), (0.025, 0.025, 0.4), rgba=[0.75, 0.75, 0.78, 1])
+                _box(body, f"rack_{rack}_{j}_top", (x, y, 0.8), (0.025, 0.38, 0.025), rgba=[0.75, 0.75, 0.78, 1])
+        lamp = m.asset.add("material", name="lamp", rgba=[0.95, 0.95, 0.8, 1], emission=0.6)
+        for i, x in enumerate(np.arange(4.0, L, 8.0)):
+            side = 1 if i % 2 == 0 else -1
+            y = side * (W / 2 - 0.3)
+            _cylinder(body, f"lamp_{i}", (x, y, 2.0), 0.06, 2.0, rgba=[0.1, 0.1, 0.1, 1])
+            _box(body, f"lamp_head_{i}", (x, y - side * 0.3, 4.0), (0.1, 0.35, 0.06), lamp)
+
+
+class CarPark(Area):
+    """Robot 4: asphalt with white bay lines, parked cars of several shades (placed by the
+    seed), kerbs, trees at the edge."""
+
+    name = "car_park"
+    length, width = 30.0, 20.0
+    car_shades = (0.1, 0.25, 0.45, 0.65, 0.85, 0.95)
+
+    @classmethod
+    def make_route(cls):
+        return _loop(2.0, 28.0, 2.0)
+
+    def build(self, body, rng):
+        m = self.mjcf_model
+        L, W = self.length, self.width
+        self.floor(body, _texture(m, "asphalt", repeat=(0.5, 0.5), uniform=True))
+        car = _texture(m, "car_body")
+        bark = _texture(m, "bark")
+        leaves = _texture(m, "foliage", repeat=(2, 2), uniform=True)
+        facade = _texture(m, "facade", repeat=(0.1, 0.1), uniform=True)
+        white = [0.95, 0.95, 0.95, 1]
+        bay_w, bay_d = 2.5, 5.0
+        self.cars = []
+        for row, sign in (("north", 1), ("south", -1)):
+            y_in, y_out = sign * 4.0, sign * (4.0 + bay_d)
+            _box(body, f"line_{row}_back", ((L) / 2, y_out, 0.002), (L / 2 - 1, 0.06, 0.002), rgba=white)
+            for k in range(11):
+                x = 1.25 + bay_w * k
+                _box(body, f"line_{row}_{k}", (x, (y_in + y_out) / 2, 0.002), (0.06, bay_d / 2, 0.002), rgba=white)
+                if k < 10 and rng.random() < 0.65:  # bay occupied, seeded
+                    shade = self.car_shades[int(rng.integers(len(self.car_shades)))]
+                    cx, cy = x + bay_w / 2, (y_in + y_out) / 2 + rng.uniform(-0.25, 0.25)
+                    rgba = [shade, shade, shade * 1.05 if shade < 0.9 else shade, 1]
+                    name = f"car_{row}_{k}"
+                    _box(body, name, (cx, cy, 0.45), (0.9, 2.1, 0.35), car, rgba=rgba, euler=[0, 0, 90])
+                    _box(body, f"{name}_cabin", (cx, cy + 0.2 * sign, 1.05), (0.8, 1.1, 0.28), rgba=[0.12, 0.12, 0.14, 1])
+                    self.cars.append((name, shade))
+        for side, y in (("north", W / 2), ("south", -W / 2)):
+            _box(body, f"kerb_{side}", (L / 2, y, 0.08), (L / 2, 0.15, 0.08), rgba=[0.8, 0.8, 0.78, 1])
+            for i, x in enumerate(np.arange(2.0, L, 5.0)):
+                _cylinder(body, f"tree_{side}_{i}", (x, y + np.sign(y) * 0.8, 1.5), 0.15, 1.5, bark)
+                _sphere(body, f"crown_{side}_{i}", (x, y + np.sign(y) * 0.8, 3.6), 1.4, leaves)
+        _box(body, "hedge_east", (L + 0.8, 0, 0.9), (0.6, W / 2, 0.9), leaves)
+        _box(body, "building_west", (-3.0, 0, 6.0), (1.0, W / 2 + 4, 6.0), facade)
+
+
+class Road(Area):
+    """Robot 5: the road into the car park: lane markings, kerbs, grass verges, trees,
+    signs and a barrier at the car-park end."""
+
+    name = "road"
+    length, width = 50.0, 10.0
+
+    @classmethod
+    def make_route(cls):
+        return _loop(5.0, 46.0, 1.6)
+
+    @property
+    def bounds(self):
+        return (0.0, self.length, -3.5, 3.5)  # the carriageway; the verges are not driven
+
+    def build(self, body, rng):
+        m = self.mjcf_model
+        L, W = self.length, self.width
+        self.floor(body, _texture(m, "asphalt", repeat=(0.5, 0.5), uniform=True))
+        grass = _texture(m, "grass", repeat=(0.5, 0.5), uniform=True)
+        bark = _texture(m, "bark")
+        leaves = _texture(m, "foliage", repeat=(2, 2), uniform=True)
+        sign = _texture(m, "sign")
+        white = [0.95, 0.95, 0.95, 1]
+        for side, s in (("north", 1), ("south", -1)):
+            _box(body, f"verge_{side}", (L / 2, s * 4.3, 0.06), (L / 2, 0.75, 0.06), grass)
+            _box(body, f"kerb_{side}", (L / 2, s * 3.5, 0.07), (L / 2, 0.1, 0.07), rgba=[0.85, 0.85, 0.82, 1])
+            _box(body, f"edge_line_{side}", (L / 2, s * 3.1, 0.002), (L / 2, 0.07, 0.002), rgba=white)
+            for i, x in enumerate(np.arange(3.0 if s > 0 else 7.0, L, 8.0)):
+                _cylinder(body, f"tree_{side}_{i}", (x, s * 5.6, 1.8), 0.18, 1.8, bark)
+                _sphere(body, f"crown_{side}_{i}", (x, s * 5.6, 4.2), 1.6, leaves)
+        for i, x in enumerate(np.arange(1.0, L, 3.0)):
+            _box(body, f"centre_dash_{i}", (x, 0, 0.002), (0.75, 0.07, 0.002), rgba=white)
+        for i, (x, s) in enumerate(((12.0, -1), (27.0, 1), (40.0, -1))):
+            _cylinder(body, f"sign_post_{i}", (x, s * 3.9, 1.0), 0.04, 1.0, rgba=[0.5, 0.5, 0.5, 1])
+            _box(body, f"sign_{i}", (x, s * 3.9, 2.1), (0.03, 0.4, 0.4), sign, euler=[0, 0, 0])
+        # Barrier at the car-park end: a red-and-white striped arm across the road.
+        _box(body, "barrier_post", (2.0, -3.3, 0.5), (0.15, 0.15, 0.5), rgba=[0.9, 0.9, 0.9, 1])
+        for k in range(7):
+            shade = [0.85, 0.1, 0.1, 1] if k % 2 == 0 else [0.95, 0.95, 0.95, 1]
+            _box(body, f"barrier_{k}", (2.0, -3.0 + 0.45 + 0.9 * k, 0.95), (0.05, 0.45, 0.06), rgba=shade)
+        _box(body, "gatehouse", (-1.0, 0, 1.5), (0.8, W / 2, 1.5), rgba=[0.7, 0.68, 0.6, 1])
+        _box(body, "hedge_far", (L + 1.0, 0, 1.2), (0.6, W / 2, 1.2), leaves)
+
+
+AREAS = {cls.name: cls for cls in (CorridorA, CorridorB, Passageway, CarPark, Road)}
+
+# Where each area's frame sits on the campus (x, y) and its yaw (degrees).
+AREA_ORIGINS = {
+    "corridor_a": (0.0, 0.0),
+    "corridor_b": (0.0, 8.0),
+    "passageway": (-5.0, 20.0),
+    "car_park": (0.0, 40.0),
+    "road": (38.0, 38.0),
+}
+
+
+# --------------------------------------------------------------------------- campus
+
+
+class Campus:
+    """The whole world: five areas, the chosen robots on their routes, lights and sky.
+
+    ``rng`` (from the run's seed) sets parked-car placement and light variation.
+    """
+
+    def __init__(self, config: SimConfig, rng: np.random.Generator):
+        self.config = config
+        cam = config.camera
+        m = self.mjcf_model = mjcf.RootElement(model="campus")
+        m.compiler.angle = "degree"
+        m.option.timestep = config.timestep
+        m.option.integrator = "implicitfast"  # light wheels blow up the default Euler integrator
+        m.visual.quality.shadowsize = 2048 if cam.shadows else 0
+        m.visual.quality.offsamples = 4 if cam.multisample else 0
+        glob = getattr(m.visual, "global")
+        glob.offwidth, glob.offheight = max(640, cam.width), max(480, cam.height)
+        # Clip planes are fractions of the model extent: fix the extent, then near = 5 cm and
+        # far = 300 m (MuJoCo's default near plane, 1% of a 100 m campus, would cut away
+        # everything within a metre of the camera).
+        m.statistic.extent = 100.0
+        m.visual.map.znear = 0.0005
+        m.visual.map.zfar = 3.0
+        light = 1.0 + rng.uniform(-config.light_jitter, config.light_jitter)
+        self.light_scale = float(light)
+        m.visual.headlight.ambient = [0.35 * light] * 3
+        m.visual.headlight.diffuse = [0.45 * light] * 3
+        m.visual.headlight.specular = [0.05] * 3
+        m.asset.add("texture", name="sky", type="skybox", builtin="gradient",
+                    rgb1=[0.62, 0.72, 0.88], rgb2=[0.95, 0.96, 1.0], width=128, height=128)
+        sun_dir = [0.3 + rng.uniform(-0.1, 0.1), 0.2 + rng.uniform(-0.1, 0.1), -1.0]
+        m.worldbody.add("light", name="sun", directional=True, pos=[0, 0, 50], dir=sun_dir,
+                        diffuse=[0.5 * light] * 3, specular=[0.1] * 3, castshadow=cam.shadows)
+        # Collision happens on this one invisible plane; the visible floors belong to the areas.
+        m.worldbody.add("geom", name="ground", type="plane", size=[200, 200, 0.1], group=HIDDEN_GROUP,
+                        rgba=[0, 0, 0, 0], friction=[1.0, 0.01, 0.001])
+
+        self.areas = {}
+        for area_rng_index, (name, cls) in enumerate(AREAS.items()):
+            # Each area draws from its own stream, so one area's randomness never shifts another's.
+            area = cls(np.random.default_rng(rng.integers(2**63)))
+            frame = m.attach(area.mjcf_model)
+            frame.pos = [*AREA_ORIGINS[name], 0.0]
+            self.areas[name] = area
+
+        self.robots = {}
+        for robot_id in config.robots:
+            robot = Robot(robot_id, cam)
+            area = self.areas[area_of(robot_id)]
+            set_group(robot.mjcf_model, AREA_GROUPS[area.name])
+            start = self.to_world(area.name, area.route[0])
+            nxt = self.to_world(area.name, area.route[1])
+            yaw = math.degrees(math.atan2(nxt[1] - start[1], nxt[0] - start[0]))
+            frame = m.attach(robot.mjcf_model)
+            frame.pos = [start[0], start[1], Robot.wheel_radius + 0.002]
+            frame.euler = [0, 0, yaw]
+            frame.add("freejoint", name="base")
+            self.robots[robot_id] = robot
+
+    def to_world(self, area_name: str, points) -> np.ndarray:
+        return np.asarray(points, dtype=np.float64) + np.asarray(AREA_ORIGINS[area_name])
+
+    def route(self, robot_id: int) -> np.ndarray:
+        area = self.areas[area_of(robot_id)]
+        return self.to_world(area.name, area.route)
+
+    def bounds(self, robot_id: int):
+        area = self.areas[area_of(robot_id)]
+        ox, oy = AREA_ORIGINS[area.name]
+        x0, x1, y0, y1 = area.bounds
+        return (x0 + ox, x1 + ox, y0 + oy, y1 + oy)
+
+    def compile(self):
+        """The MjModel of this campus (imports mujoco: select the GL backend first)."""
+        import mujoco
+
+        xml = self.mjcf_model.to_xml_string()
+        return mujoco.MjModel.from_xml_string(xml, self.mjcf_model.get_assets())
+
+
+def set_group(model: mjcf.RootElement, group: int) -> None:
+    for geom in model.find_all("geom"):
+        geom.group = group
+
+
+def area_of(robot_id: int) -> str:
+    from sim.config import ROBOT_AREAS
+
+    return ROBOT_AREAS[robot_id]

@@ -1,0 +1,5 @@
+import sys
+
+from team.cli import main
+
+sys.exit(main())
