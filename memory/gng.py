@@ -6,19 +6,25 @@ named sources ("robot1", ..., "noise") that is moved by the same rule and rate a
 reference vector, so that the share of the memory that came from each source is known
 exactly (DESIGN.md, "Provenance").
 
-Storage, chosen for speed (the nearest-node search dominates):
+Storage, chosen for speed (the nearest-node search dominates; see benchmarks/):
 
-* every node lives in a slot of a preallocated ``(max_nodes, dim + S)`` float32 matrix
-  whose row is ``[reference vector | provenance]``; one in-place update moves both,
-  which makes "same rule and rate" true by construction;
-* squared norms of the reference vectors are cached (float64), so the winner search is
-  one matrix-vector product: ``|w|^2 - 2 w.x`` ranks nodes like ``|x - w|^2``; a free
-  slot has norm +inf and never wins;
+* every node lives in a slot of a preallocated ``(max_nodes, width)`` float32 matrix
+  whose row is ``[reference vector | provenance | zero padding]``, rows 64-byte
+  aligned; one in-place update moves vector and provenance together, which makes
+  "same rule and rate" true by construction;
+* half squared norms ``|w|^2 / 2`` are cached (float64), so the winner search is one
+  matrix-vector product: ``|w|^2 / 2 - w.x`` ranks nodes as ``|x - w|^2`` does; a free
+  slot has +inf there and never wins. The winner's norm is recomputed exactly after
+  each move, a neighbour's is updated from the product already computed;
 * the graph is an adjacency dict per slot (``{neighbour slot: edge age}``), because the
   winner has only a few edges and Python dict operations on them cost less than numpy
   calls on tiny arrays;
 * errors are a float64 array per slot, -inf on free slots, so that ``argmax`` finds
-  the largest-error live node directly.
+  the largest-error live node directly; they are decayed eagerly (one call on
+  max_nodes floats).
+
+Nothing random happens after construction, and ties (equal distances, equal errors)
+go to the lowest slot, so learning is deterministic.
 
 The public attributes (``weights_``, ``provenance_``, ``errors_``, ``edges_``,
 ``edge_ages_``) are copies compacted to the live nodes, numbered 0..z-1 in slot order.
@@ -49,6 +55,31 @@ PROVENANCE_TOLERANCE = 1e-4
 # convex combination, so rows stay non-negative exactly and their sums drift from 1
 # only by float32 rounding; renormalising now and then keeps them within ~1e-6.
 _RENORMALISE_EVERY = 32
+
+# Denormal guard (see partial_fit): flush the winner's row every _FLUSH_EVERY_WINS wins
+# of that node, and every live row every _FLUSH_ALL_EVERY steps. Values below
+# _FLUSH_BELOW in magnitude become 0. A value above it cannot reach float32's denormal
+# range (below 1.2e-38) within 8 more wins while eps_b <= 0.994 (the paper's 0.95).
+# Inputs are expected at a scale far above 1e-20 (images in [0, 1]).
+_FLUSH_EVERY_WINS = 8
+_FLUSH_ALL_EVERY = 1024
+_FLUSH_BELOW = 1e-20
+
+
+_ROW_ALIGN_FLOATS = 16  # 64 bytes of float32
+
+
+def _aligned_zeros(shape: tuple[int, ...]) -> np.ndarray:
+    """float32 zeros whose first element sits on a 64-byte boundary."""
+    n = int(np.prod(shape))
+    buffer = np.zeros(n + _ROW_ALIGN_FLOATS, dtype=np.float32)
+    offset = (-buffer.ctypes.data % 64) // 4
+    return buffer[offset:offset + n].reshape(shape)
+
+
+def _flush_row(row: np.ndarray) -> None:
+    """Set entries of ``row`` smaller than _FLUSH_BELOW in magnitude to 0, in place."""
+    np.copyto(row, 0.0, where=np.abs(row) < _FLUSH_BELOW)
 
 
 def _as_generator(random_state: Any) -> np.random.Generator:
@@ -162,10 +193,14 @@ class GrowingNeuralGas:
         n, s = params.max_nodes, len(sources)
         self._n_sources = s
         # Row k = [reference vector of slot k | provenance of slot k].
-        self._rows = np.zeros((n, dim + s), dtype=np.float32)
+        # Rows padded to whole 64-byte cache lines and 64-byte aligned: the GEMV and
+        # the row updates run some 20% faster than on rows of dim + S floats.
+        width = -(-(dim + s) // _ROW_ALIGN_FLOATS) * _ROW_ALIGN_FLOATS
+        self._rows = _aligned_zeros((n, width))
         self._w = self._rows[:, :dim]  # views: BLAS handles the row stride
-        self._p = self._rows[:, dim:]
-        self._sq_norms = np.full(n, np.inf)  # +inf: a free slot never wins
+        self._p = self._rows[:, dim:dim + s]
+        # Half squared norms |w|^2 / 2 of the weights, float64; +inf: a free slot never wins.
+        self._half_sq = np.full(n, np.inf)
         self._err = np.full(n, -np.inf)  # -inf: a free slot never has the largest error
         self._adj: list[dict[int, int]] = [{} for _ in range(n)]
         self._live = np.zeros(n, dtype=bool)
@@ -179,15 +214,17 @@ class GrowingNeuralGas:
         self._prev_winner = -1  # slot of the previous input's winner, for frame skipping
 
         # Per-input buffers, reused so that a step allocates (almost) nothing.
-        self._xq = np.zeros(dim + s, dtype=np.float32)  # [x | q]
+        self._xq = _aligned_zeros((width,))  # [x | q | 0 padding]
         self._x = self._xq[:dim]
-        self._q = self._xq[dim:]
-        self._diff = np.zeros(dim + s, dtype=np.float32)
+        self._q = self._xq[dim:dim + s]
+        self._diff = _aligned_zeros((width,))
         self._diff_w = self._diff[:dim]
+        self._diff_n = _aligned_zeros((width,))  # for the neighbours
+        self._q_last: Any = None  # the provenance last copied into _q
+        self._wins = [0] * n  # wins per slot, for the denormal guard
         self._dots = np.zeros(n, dtype=np.float32)
         self._rank = np.zeros(n, dtype=np.float64)
         self._one_hot = {name: np.eye(s, dtype=np.float32)[i] for i, name in enumerate(sources)}
-        self._source_index = {name: i for i, name in enumerate(sources)}
 
     def _seed_start_nodes(self, rng: np.random.Generator) -> None:
         # Algorithm 1, first line: "Set two nodes containing random values, age edge = 0,
@@ -199,13 +236,13 @@ class GrowingNeuralGas:
         self._adj[a][b] = 0
         self._adj[b][a] = 0
 
-    def _new_slot(self, weights: np.ndarray, provenance: np.ndarray, error: float,
-                  sq_norm: float | None = None) -> int:
+    def _new_slot(self, weights: np.ndarray, provenance: np.ndarray, error: float) -> int:
         slot = heapq.heappop(self._free)
         self._w[slot] = weights
         self._p[slot] = provenance
         w = self._w[slot]
-        self._sq_norms[slot] = float(w.dot(w)) if sq_norm is None else sq_norm
+        self._half_sq[slot] = 0.5 * float(w.dot(w))
+        self._wins[slot] = 0
         self._err[slot] = error
         self._live[slot] = True
         self._n_live += 1
@@ -215,7 +252,7 @@ class GrowingNeuralGas:
     def _remove_slot(self, slot: int) -> None:
         """Free an isolated node's slot (its row is left as is; it can never win)."""
         self._live[slot] = False
-        self._sq_norms[slot] = np.inf
+        self._half_sq[slot] = np.inf
         self._err[slot] = -np.inf
         self._adj[slot].clear()
         heapq.heappush(self._free, slot)
@@ -275,31 +312,29 @@ class GrowingNeuralGas:
             raise ValueError(f"x has shape {x_arr.shape}, expected ({self.dim},)")
         if x_arr.dtype.kind not in "biuf":
             raise ValueError(f"x must be real numbers, got dtype {x_arr.dtype}")
-        xv, rows, w, adj = self._x, self._rows, self._w, self._adj
-        params = self.params
-        np.copyto(xv, x_arr, casting="unsafe")  # to float32, into the [x | q] buffer
-        xx = float(xv.dot(xv))  # NaN and inf propagate into the dot product
-        if not math.isfinite(xx):
-            raise ValueError("x contains NaN or inf (or values too large for float32)")
-        self._q[:] = q
+        xq, rows, adj, params = self._xq, self._rows, self._adj, self.params
+        self._x[...] = x_arr  # to float32, into the [x | q] buffer
+        if q is not self._q_last:  # a repeated source name needs no copy
+            self._q[:] = q
+            self._q_last = q
 
         # "from all nodes, find winning node s1 and second best node s2": one GEMV;
-        # |w|^2 - 2 w.x orders nodes as |x - w|^2 does (|x|^2 is common to all).
-        dots, rank = self._dots, self._rank
-        np.matmul(w, xv, out=dots)
-        np.multiply(dots, -2.0, out=rank)
-        np.add(rank, self._sq_norms, out=rank)
+        # |w|^2 / 2 - w.x orders nodes as |x - w|^2 does (|x|^2 / 2 is common to all).
+        dots, rank, half_sq = self._dots, self._rank, self._half_sq
+        np.matmul(self._w, self._x, dots)
+        np.subtract(half_sq, dots, rank)
         s1 = int(rank.argmin())  # ties: the lowest slot, deterministically
-        r1 = rank[s1]
-        rank[s1] = np.inf
+        rank[s1] = np.inf  # (rank is scratch, rewritten by the next input)
         s2 = int(rank.argmin())
-        rank[s1] = r1
 
         # Squared distance to the winner, exactly (not from the cancelling form above).
-        diff, diff_w = self._diff, self._diff_w
+        # NaN or inf anywhere in x shows here, before anything has changed.
+        diff = self._diff
         row1 = rows[s1]
-        np.subtract(self._xq, row1, out=diff)  # [x - w_s1 | q - p_s1]
-        d2 = float(diff_w.dot(diff_w))
+        np.subtract(xq, row1, diff)  # [x - w_s1 | q - p_s1]
+        d2 = float(self._diff_w.dot(self._diff_w))
+        if not math.isfinite(d2):
+            raise ValueError("x contains NaN or inf (or values too large for float32)")
 
         # The paper's frame skipping (section 2, first adaptation): the same winner as
         # for the previous input and close to it: no learning at all.
@@ -323,22 +358,33 @@ class GrowingNeuralGas:
 
         # "move s1 and its neighbors towards x": w += eps (x - w), and the provenance
         # p += eps (q - p) in the same row by the same rate (DESIGN.md, "Provenance").
-        np.multiply(diff, eps_b, out=diff)
-        np.add(row1, diff, out=row1)
-        w1 = w[s1]
-        self._sq_norms[s1] = float(w1.dot(w1))
         if n1 and eps_n > 0.0:
-            sq_norms, xq = self._sq_norms, self._xq
-            a, b = 2.0 * eps_n, eps_n * eps_n
+            # |x|^2 / 2 from the winner's distance; only needed (to first order in
+            # eps_n^2) for the neighbours' cached norms below.
+            half_xx = 0.5 * d2 + float(dots[s1]) - half_sq[s1]
+            b = eps_n * eps_n
+            diff_n = self._diff_n
             for j in n1:
                 row = rows[j]
-                np.subtract(xq, row, out=diff)
-                np.multiply(diff, eps_n, out=diff)
-                np.add(row, diff, out=row)
-                # |w + e(x - w)|^2 from the GEMV's w.x, no pass over the row: the
-                # update contracts earlier rounding, so the cache does not drift.
-                n_old, wx = sq_norms[j], float(dots[j])
-                sq_norms[j] = n_old + a * (wx - n_old) + b * (xx - 2.0 * wx + n_old)
+                np.subtract(xq, row, diff_n)
+                np.multiply(diff_n, eps_n, diff_n)
+                np.add(row, diff_n, row)
+                # |w + e(x - w)|^2 / 2 from the GEMV's w.x, without a pass over the
+                # row; the update contracts earlier rounding, so the cache cannot drift.
+                h, wx = half_sq[j], float(dots[j])
+                half_sq[j] = h + eps_n * (wx - 2.0 * h) + b * (half_xx - wx + h)
+        np.multiply(diff, eps_b, diff)
+        np.add(row1, diff, row1)
+        w1 = self._w[s1]
+        half_sq[s1] = 0.5 * float(w1.dot(w1))
+        # Denormal guard: a pixel that is exactly 0 in every input the node wins decays
+        # by (1 - eps_b) per win into float32's denormal range, where arithmetic (the
+        # GEMV above included) is some 30 times slower. Every few wins, values below
+        # _FLUSH_BELOW are set to 0 before they get there (see _flush_row).
+        wins = self._wins[s1] + 1
+        self._wins[s1] = wins
+        if wins % _FLUSH_EVERY_WINS == 0:
+            _flush_row(row1)
 
         # "if s1 and s2 are connected by an edge, set the age of the edge to 0, else
         # create an edge between them": one assignment does both.
@@ -349,7 +395,8 @@ class GrowingNeuralGas:
         # neurons". Only s1's edges aged this step and every other edge was within the
         # threshold already, so only they can expire and only s1's neighbours can be
         # left isolated (s1 keeps its edge to s2).
-        expired = [j for j, age in n1.items() if age > params.max_edge_age]
+        max_age = params.max_edge_age
+        expired = [j for j, age in n1.items() if age > max_age]
         for j in expired:
             del n1[j]
             del adj[j][s1]
@@ -358,14 +405,20 @@ class GrowingNeuralGas:
 
         # "if (current iteration is a multiple of lambda) and (maximum node count =
         # false)": insert a node between the largest-error node and its neighbour.
-        if self._n_steps % params.insert_every == 0 and self._n_live < params.max_nodes:
+        steps = self._n_steps
+        if steps % params.insert_every == 0 and self._n_live < params.max_nodes:
             self._insert_node()
 
         # "decrease error value of all nodes" (free slots stay at -inf).
-        np.multiply(self._err, 1.0 - params.error_decay, out=self._err)
+        np.multiply(self._err, 1.0 - params.error_decay, self._err)
 
-        if self._n_steps % _RENORMALISE_EVERY == 0:
+        if steps % _RENORMALISE_EVERY == 0:
             self._renormalise_provenance()
+            if steps % _FLUSH_ALL_EVERY == 0:
+                # Neighbours decay towards 0 by (1 - eps_n) per move: far slower, but
+                # covered by flushing every live row now and then.
+                for slot in self._slots().tolist():
+                    _flush_row(rows[slot])
         return self
 
     def _insert_node(self) -> None:
@@ -387,7 +440,8 @@ class GrowingNeuralGas:
         np.add(rows[u], rows[v], out=row_r)
         np.multiply(row_r, 0.5, out=row_r)
         w_r = self._w[r]
-        self._sq_norms[r] = float(w_r.dot(w_r))
+        self._half_sq[r] = 0.5 * float(w_r.dot(w_r))
+        self._wins[r] = 0
         self._live[r] = True
         self._n_live += 1
         self._slots_cache = None
@@ -549,7 +603,8 @@ class GrowingNeuralGas:
             "own": np.array(own, dtype=np.str_),
             "params": np.array(json.dumps(self.params.to_dict()), dtype=np.str_),
             "state_slots": slots.astype(np.int64),
-            "state_sq_norms": self._sq_norms[slots],
+            "state_sq_norms": 2.0 * self._half_sq[slots],  # exact: a power of two
+            "state_wins": np.array(self._wins, dtype=np.int64)[slots],
             "state_counters": np.array([self.n_inputs_, self.n_skipped_, self._n_steps],
                                        dtype=np.int64),
             "state_prev_winner": np.array(prev, dtype=np.int64),
@@ -599,12 +654,18 @@ class GrowingNeuralGas:
             raise ValueError(f"{path}: 'state_slots' must be {z} ascending slots < max_nodes")
         sq_norms = arrays.get("state_sq_norms")
         if sq_norms is None:
-            sq_norms = np.einsum("ij,ij->i", weights.astype(np.float64), weights.astype(np.float64))
-        elif np.asarray(sq_norms).shape != (z,):
-            raise ValueError(f"{path}: 'state_sq_norms' must have shape ({z},)")
+            w64 = weights.astype(np.float64)
+            sq_norms = np.einsum("ij,ij->i", w64, w64)
+        elif np.asarray(sq_norms).shape != (z,) or np.asarray(sq_norms).dtype != np.float64:
+            raise ValueError(f"{path}: 'state_sq_norms' must be float64 of shape ({z},)")
+        wins = np.asarray(arrays.get("state_wins", np.zeros(z, dtype=np.int64)))
+        if wins.shape != (z,) or wins.dtype.kind not in "iu":
+            raise ValueError(f"{path}: 'state_wins' must be integers of shape ({z},)")
         self._w[slots] = weights
         self._p[slots] = prov
-        self._sq_norms[slots] = sq_norms
+        self._half_sq[slots] = 0.5 * sq_norms
+        for slot, count in zip(slots.tolist(), wins.tolist()):
+            self._wins[slot] = int(count)
         self._err[slots] = arrays["errors"]
         self._live[slots] = True
         self._n_live = z

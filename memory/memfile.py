@@ -18,6 +18,7 @@ state_slots        int64, [z]           internal: storage slot of each node
 state_sq_norms     float64, [z]         internal: cached squared norms of the weights
 state_counters     int64, [3]           internal: inputs seen, inputs skipped, steps
 state_prev_winner  int64, ()            internal: winner of the previous input, -1 none
+state_wins         int64, [z]           internal: wins per node (denormal guard)
 =================  ===================  ===============================================
 
 The ``state_*`` arrays make save-then-load continue learning exactly as the saved
@@ -43,7 +44,8 @@ MEMORY_FORMAT_VERSION = 1
 
 _REQUIRED = ("format_version", "weights", "provenance", "sources", "edges", "edge_ages",
              "errors", "own")
-_STATE = ("state_slots", "state_sq_norms", "state_counters", "state_prev_winner")
+_STATE = ("state_slots", "state_sq_norms", "state_counters", "state_prev_winner",
+          "state_wins")
 
 
 def write_npz_atomic(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:

@@ -141,9 +141,15 @@ def _record_robots(config_dict: dict, robot_ids, out_dir: str, previews: bool, r
 
 def _worker(index, config_dict, robot_ids, out_dir, previews, q):
     """Entry point of a recording process: results and errors go back through ``q``."""
+    parent = os.getppid()
+
+    def report(kind, payload):
+        if os.getppid() != parent:  # the parent was killed: stop rather than run on orphaned
+            raise SystemExit(1)
+        q.put((kind, (index, *payload)))
+
     try:
-        result = _record_robots(config_dict, robot_ids, out_dir, previews,
-                                lambda kind, payload: q.put((kind, (index, *payload))))
+        result = _record_robots(config_dict, robot_ids, out_dir, previews, report)
         q.put(("done", result))
     except BaseException as exc:  # reported to the parent, which prints one line
         q.put(("error", f"{type(exc).__name__}: {exc}"))

@@ -7,6 +7,7 @@ and a non-zero exit; never a traceback.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -126,6 +127,11 @@ def known_errors() -> tuple:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+
+    def terminate(signum, frame):  # SIGTERM cleans up like Ctrl-C: no half-written output
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -1,0 +1,51 @@
+"""Shared fixtures: datasets recorded once per test session (real MuJoCo rendering)."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_cli(*args, timeout=600, **kwargs):
+    """Run ``python -m team ARGS`` in a fresh process; returns the CompletedProcess."""
+    return subprocess.run([sys.executable, "-m", "team", *map(str, args)], cwd=kwargs.pop("cwd", ROOT),
+                          capture_output=True, text=True, timeout=timeout, **kwargs)
+
+
+@pytest.fixture(scope="session")
+def dataset_2500(tmp_path_factory):
+    """The paper's setting: five robots, 2500 frames each, seed 0."""
+    from sim.config import SimConfig
+    from sim.dataset import open_dataset, record
+
+    out = tmp_path_factory.mktemp("datasets") / "seed0_2500"
+    record(SimConfig(seed=0, frames=2500), out, progress=False)
+    return open_dataset(out)
+
+
+@pytest.fixture(scope="session")
+def dataset_other_seed(tmp_path_factory):
+    """Another seed (other jitter, light and parked cars), 1000 frames."""
+    from sim.config import SimConfig
+    from sim.dataset import open_dataset, record
+
+    out = tmp_path_factory.mktemp("datasets") / "seed7_1000"
+    record(SimConfig(seed=7, frames=1000), out, previews=False, progress=False)
+    return open_dataset(out)
+
+
+@pytest.fixture(scope="session")
+def small_dataset(tmp_path_factory):
+    """A short five-robot dataset for command-level tests."""
+    from sim.config import SimConfig
+    from sim.dataset import open_dataset, record
+
+    out = tmp_path_factory.mktemp("datasets") / "seed3_200"
+    record(SimConfig(seed=3, frames=200), out, previews=False, progress=False)
+    return open_dataset(out)
