@@ -1,0 +1,73 @@
+"""Pictures of memories: keyframe montages and the keyframe-sharing picture (paper Fig. 4)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+FRAME_SHAPE = (60, 80)
+SCALE = 2
+
+
+def _tile(vector: np.ndarray, caption: str, colour=(0, 0, 0)) -> np.ndarray:
+    img = np.clip(np.asarray(vector).reshape(FRAME_SHAPE) * 255.0, 0, 255).astype(np.uint8)
+    img = cv2.resize(img, (FRAME_SHAPE[1] * SCALE, FRAME_SHAPE[0] * SCALE), interpolation=cv2.INTER_NEAREST)
+    img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    img = cv2.copyMakeBorder(img, 3, 3, 3, 3, cv2.BORDER_CONSTANT, value=colour)
+    label = np.full((18, img.shape[1], 3), 255, np.uint8)
+    cv2.putText(label, caption[:26], (3, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.vstack([img, label])
+
+
+def _grid(tiles, cols: int, title: str) -> np.ndarray:
+    if not tiles:
+        tiles = [np.full((FRAME_SHAPE[0] * SCALE + 24, FRAME_SHAPE[1] * SCALE + 6, 3), 255, np.uint8)]
+    h, w = tiles[0].shape[:2]
+    rows = (len(tiles) + cols - 1) // cols
+    sheet = np.full((rows * (h + 4) + 30, cols * (w + 4) + 4, 3), 255, np.uint8)
+    for k, t in enumerate(tiles):
+        r, c = divmod(k, cols)
+        sheet[30 + r * (h + 4):30 + r * (h + 4) + h, 4 + c * (w + 4):4 + c * (w + 4) + w] = t
+    cv2.putText(sheet, title, (6, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    return sheet
+
+
+def _write(path: Path, img: np.ndarray) -> None:
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    cv2.imwrite(str(tmp), img)
+    os.replace(tmp, path)
+
+
+SOURCE_BGR = [(200, 80, 30), (40, 160, 40), (30, 30, 210), (180, 40, 170), (20, 150, 220), (120, 120, 0)]
+
+
+def source_colour(sources, name: str):
+    if name == "noise":
+        return (150, 150, 150)
+    return SOURCE_BGR[list(sources).index(name) % len(SOURCE_BGR)]
+
+
+def keyframe_montage(gng, path, title: str = "keyframes", cols: int = 6) -> None:
+    """One keyframe per cluster, framed by the colour of its dominant source."""
+    tiles = []
+    sources = list(gng.sources)
+    for c, nodes in enumerate(gng.clusters()):
+        key, prov = gng.keyframe(c)
+        top = sources[int(np.argmax(prov))]
+        tiles.append(_tile(key, f"c{c} n={len(nodes)} {top} {prov.max():.2f}", source_colour(sources, top)))
+    _write(path, _grid(tiles, cols, title))
+
+
+def sharing_picture(rows, path, title: str) -> None:
+    """The paper's Figure 4: rows of (label, vector, provenance dict) showing keyframes as
+    they pass from robot to robot, each captioned with its provenance."""
+    tiles = []
+    for label, vector, prov in rows:
+        top = max(prov, key=prov.get)
+        caption = f"{label}: {top} {prov[top]:.2f}"
+        tiles.append(_tile(vector, caption, source_colour(list(prov), top)))
+    _write(path, _grid(tiles, min(len(tiles), 4) or 1, title))

@@ -1,0 +1,76 @@
+"""Where a team's frames come from: a recorded dataset, or the running simulation.
+
+Both give, for a round, each sighted robot's 80x60 grey frame as a 4800-d float32 vector
+in [0, 1], computed the same way (``sim.simulation.preprocess`` then ``to_float``), so
+``live --seed S`` learns exactly what ``dataset --seed S`` then ``learn --seed S`` does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.config import CameraConfig, SimConfig
+from sim.simulation import to_float
+
+
+class DatasetSource:
+    """Replay of a recorded dataset. With ``loop`` a run longer than the recording
+    replays the recorded patrol again from its first frame (a robot driving its route
+    once more: the last and first frames are a lap apart, not one tick)."""
+
+    kind = "dataset"
+
+    def __init__(self, dataset, robots, rounds: int, loop: bool = False):
+        missing = [r for r in robots if r not in dataset.robots]
+        if missing:
+            raise ValueError(f"robot {missing[0]} is not in dataset {dataset.path} (it has robots "
+                             f"{','.join(map(str, dataset.robots))}): choose --team from those")
+        if rounds > dataset.frames and not loop:
+            raise ValueError(f"{rounds} rounds but the dataset has {dataset.frames} frames per robot: "
+                             f"pass --loop to replay the patrol, or record a longer dataset")
+        self.dataset = dataset
+        self.frames = {r: dataset.load(r)["frames"] for r in robots}
+        self.n = dataset.frames
+        self.loop = loop
+
+    def __call__(self, round_: int) -> dict:
+        k = round_ % self.n
+        return {r: to_float(f[k]) for r, f in self.frames.items()}
+
+    def recorded(self) -> dict:
+        """All recorded grey frames per robot (for appearance labels)."""
+        return self.frames
+
+
+class LiveSource:
+    """The running campus simulation: one tick per round."""
+
+    kind = "live"
+
+    def __init__(self, robots, seed: int, rounds: int, camera: CameraConfig | None = None):
+        from sim.simulation import CampusSim, preprocess
+
+        self._preprocess = preprocess
+        self.config = SimConfig(seed=seed, robots=tuple(robots), frames=rounds, camera=camera or CameraConfig())
+        self.sim = CampusSim(self.config)
+        self.robots = tuple(robots)
+        self._seen = {r: [] for r in robots}
+        self._next = 0
+
+    def __call__(self, round_: int) -> dict:
+        if round_ != self._next:
+            raise ValueError(f"the live simulation runs forward only: asked for round {round_}, at {self._next}")
+        frames = {}
+        for f in self.sim.capture():
+            grey = self._preprocess(f.rgb)
+            self._seen[f.robot].append(grey)
+            frames[f.robot] = to_float(grey)
+        self.sim.advance()
+        self._next += 1
+        return frames
+
+    def recorded(self) -> dict:
+        return {r: np.asarray(v, dtype=np.uint8) for r, v in self._seen.items()}
+
+    def close(self):
+        self.sim.close()
