@@ -18,8 +18,8 @@ Prints microseconds per input and inputs per second, with the paper's parameters
   squared norms and an argmin;
 
 then the ratios, and the cost per input at 50, 200 and 1000 max nodes (inserting every
-input so that the memory fills). Each figure is the best of ``--repeats`` runs: the
-machine is shared and the best run is the least disturbed one.
+input so that the memory fills). Each figure is the best of ``--repeats`` runs,
+interleaved: the machine is shared and the best run is the least disturbed one.
 """
 
 from __future__ import annotations
@@ -137,16 +137,11 @@ def time_full_memory(stream: np.ndarray, max_nodes: int, n_timed: int) -> tuple[
     return (time.perf_counter() - t0) / n_timed, gng.n_nodes_
 
 
-def best_of(repeats: int, fn, *args):
-    results = [fn(*args) for _ in range(repeats)]
-    return min(results, key=lambda r: r[0] if isinstance(r, tuple) else r)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("dataset", nargs="?", type=Path, help="recorded dataset directory")
     parser.add_argument("--frames", type=int, default=2500)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
 
     if args.dataset is not None:
@@ -163,16 +158,24 @@ def main(argv: list[str] | None = None) -> int:
           f"BLAS threads env: {threads or 'unset (BLAS default)'}; best of {args.repeats} runs")
     print()
 
-    ours, nodes = best_of(args.repeats, time_ours, stream, params)
-    floor = best_of(args.repeats, time_floor, stream, 50)
+    # Interleaved repeats, so that a disturbance of the shared machine hits all three
+    # alike; the best of each is reported.
     try:
         import minigng  # noqa: F401
         from importlib.metadata import version
 
         mini_version = version("minigng")
-        mini = best_of(args.repeats, time_minigng, stream, params)
     except ImportError:
-        mini = None
+        mini_version = None
+    ours_runs, floor_runs, mini_runs = [], [], []
+    for _ in range(args.repeats):
+        ours_runs.append(time_ours(stream, params))
+        floor_runs.append(time_floor(stream, 50))
+        if mini_version is not None:
+            mini_runs.append(time_minigng(stream, params))
+    ours, nodes = min(ours_runs)
+    floor = min(floor_runs)
+    mini = min(mini_runs) if mini_runs else None
 
     def row(name: str, seconds: float) -> str:
         return f"  {name:<38} {seconds * 1e6:9.1f} {1.0 / seconds:11.0f}"
@@ -194,8 +197,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'max_nodes':>9} {'nodes':>6} {'us/input':>9} {'floor us':>9} {'ours/floor':>10}")
     for max_nodes in (50, 200, 1000):
         n_timed = 2000 if max_nodes <= 200 else 500
-        per_input, reached = best_of(args.repeats, time_full_memory, stream, max_nodes, n_timed)
-        floor_n = best_of(args.repeats, time_floor, stream[:n_timed], max(reached, 2))
+        runs, floors = [], []
+        for _ in range(args.repeats):
+            runs.append(time_full_memory(stream, max_nodes, n_timed))
+            floors.append(time_floor(stream[:n_timed], max(runs[-1][1], 2)))
+        per_input, reached = min(runs)
+        floor_n = min(floors)
         print(f"  {max_nodes:>9} {reached:>6} {per_input * 1e6:9.1f} {floor_n * 1e6:9.1f} "
               f"{per_input / floor_n:10.2f}")
     return 0

@@ -266,7 +266,9 @@ def draw_memory(gng_or_arrays: Any, path: str | os.PathLike,
     fig.legend(handles=handles, loc="upper right", ncol=min(len(sources), 4), fontsize=8,
                frameon=False, title="frame = dominant source: nodes", title_fontsize=8)
     if title is None:
-        title = f"memory: {z} nodes, {len(lay['clusters'])} clusters"
+        n_clusters = len(lay["clusters"])
+        title = (f"memory: {z} node{'s' * (z != 1)}, "
+                 f"{n_clusters} cluster{'s' * (n_clusters != 1)}")
         if own:
             title += f" (own source {own})"
     fig.text(0.01, 1.0 - 0.12 / fig_h, title, fontsize=10, va="top", ha="left")

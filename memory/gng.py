@@ -224,6 +224,16 @@ class GrowingNeuralGas:
         self._wins = [0] * n  # wins per slot, for the denormal guard
         self._dots = np.zeros(n, dtype=np.float32)
         self._rank = np.zeros(n, dtype=np.float64)
+        self._x_shape = (dim,)
+        # What partial_fit reads on every input, fetched with one attribute lookup.
+        # (The hyper-parameters cannot change after construction: max_nodes sized the
+        # storage.)
+        self._buffers = (self._xq, self._x, self._x.dot, self._q, self._rows, self._w,
+                         self._dots, self._rank, self._half_sq, self._err, self._diff,
+                         self._diff_w, self._diff_n, self._adj, self._wins)
+        self._rates = (params.eps_b, params.eps_n, params.max_edge_age, params.insert_every,
+                       params.max_nodes, 1.0 - params.error_decay, params.skip_same_winner,
+                       params.skip_distance)
         self._one_hot = {name: np.eye(s, dtype=np.float32)[i] for i, name in enumerate(sources)}
 
     def _seed_start_nodes(self, rng: np.random.Generator) -> None:
@@ -306,84 +316,92 @@ class GrowingNeuralGas:
             ValueError: x of another shape than (dim,) or with NaN/inf; provenance of
                 the wrong length, negative, not summing to 1, or an unknown name.
         """
-        q = self._provenance_vector(provenance)
-        x_arr = np.asarray(x)
-        if x_arr.shape != (self.dim,):
+        if type(provenance) is str and provenance in self._one_hot:
+            q = self._one_hot[provenance]  # the common case, a camera frame: no checks
+        else:
+            q = self._provenance_vector(provenance)
+        x_arr = x if type(x) is np.ndarray else np.asarray(x)
+        if x_arr.shape != self._x_shape:
             raise ValueError(f"x has shape {x_arr.shape}, expected ({self.dim},)")
         if x_arr.dtype.kind not in "biuf":
             raise ValueError(f"x must be real numbers, got dtype {x_arr.dtype}")
-        xq, rows, adj, params = self._xq, self._rows, self._adj, self.params
-        self._x[...] = x_arr  # to float32, into the [x | q] buffer
+        (xq, xv, x_dot, q_view, rows, w_all, dots, rank, half_sq, err, diff, diff_w,
+         diff_n, adj, wins) = self._buffers
+        (eps_b, eps_n, max_age, insert_every, max_nodes, keep_error, skip,
+         skip_distance) = self._rates
+
+        xv[...] = x_arr  # to float32, into the [x | q] buffer
+        # NaN and inf propagate into |x|^2; checked before any arithmetic on the nodes.
+        half_xx = 0.5 * float(x_dot(xv))
+        if not math.isfinite(half_xx):
+            raise ValueError("x contains NaN or inf (or values too large for float32)")
         if q is not self._q_last:  # a repeated source name needs no copy
-            self._q[:] = q
+            q_view[:] = q
             self._q_last = q
 
         # "from all nodes, find winning node s1 and second best node s2": one GEMV;
         # |w|^2 / 2 - w.x orders nodes as |x - w|^2 does (|x|^2 / 2 is common to all).
-        dots, rank, half_sq = self._dots, self._rank, self._half_sq
-        np.matmul(self._w, self._x, dots)
+        np.matmul(w_all, xv, dots)
         np.subtract(half_sq, dots, rank)
         s1 = int(rank.argmin())  # ties: the lowest slot, deterministically
         rank[s1] = np.inf  # (rank is scratch, rewritten by the next input)
         s2 = int(rank.argmin())
 
         # Squared distance to the winner, exactly (not from the cancelling form above).
-        # NaN or inf anywhere in x shows here, before anything has changed.
-        diff = self._diff
         row1 = rows[s1]
         np.subtract(xq, row1, diff)  # [x - w_s1 | q - p_s1]
-        d2 = float(self._diff_w.dot(self._diff_w))
-        if not math.isfinite(d2):
-            raise ValueError("x contains NaN or inf (or values too large for float32)")
+        d2 = float(diff_w.dot(diff_w))
 
         # The paper's frame skipping (section 2, first adaptation): the same winner as
         # for the previous input and close to it: no learning at all.
         self.n_inputs_ += 1
-        if params.skip_same_winner and s1 == self._prev_winner and d2 < params.skip_distance:
+        if skip and s1 == self._prev_winner and d2 < skip_distance:
             self.n_skipped_ += 1
             return self
         self._prev_winner = s1
-        self._n_steps += 1
+        steps = self._n_steps = self._n_steps + 1
 
-        eps_b, eps_n = params.eps_b, params.eps_n
-        n1 = adj[s1]
         # "increase the age of all the edges from s1 to its topological neighbours"
+        # (noting those now over the age threshold, for the removal below).
+        n1 = adj[s1]
+        expired = None
         for j in n1:
             age = n1[j] + 1
             n1[j] = age
             adj[j][s1] = age
+            if age > max_age:
+                expired = [j] if expired is None else expired + [j]
 
         # "update the error of s1": add the squared distance before moving.
-        self._err[s1] += d2
+        err[s1] += d2
 
         # "move s1 and its neighbors towards x": w += eps (x - w), and the provenance
         # p += eps (q - p) in the same row by the same rate (DESIGN.md, "Provenance").
+        # Cached half norms follow without a pass over the rows: for w' = w + e(x - w),
+        # |w'|^2 / 2 = (1-e)^2 |w|^2 / 2 + e(1-e) w.x + e^2 |x|^2 / 2, with w.x from
+        # the GEMV. Earlier rounding is multiplied by (1-e)^2 < 1: the cache cannot
+        # drift, it stays as exact as a fresh float32 dot product.
+        wx = float(dots[s1])
+        c = 1.0 - eps_b
+        half_sq[s1] = c * c * half_sq[s1] + eps_b * c * wx + eps_b * eps_b * half_xx
+        np.multiply(diff, eps_b, diff)
+        np.add(row1, diff, row1)
         if n1 and eps_n > 0.0:
-            # |x|^2 / 2 from the winner's distance; only needed (to first order in
-            # eps_n^2) for the neighbours' cached norms below.
-            half_xx = 0.5 * d2 + float(dots[s1]) - half_sq[s1]
-            b = eps_n * eps_n
-            diff_n = self._diff_n
+            c = 1.0 - eps_n
+            cc, ec, ee = c * c, eps_n * c, eps_n * eps_n * half_xx
             for j in n1:
                 row = rows[j]
                 np.subtract(xq, row, diff_n)
                 np.multiply(diff_n, eps_n, diff_n)
                 np.add(row, diff_n, row)
-                # |w + e(x - w)|^2 / 2 from the GEMV's w.x, without a pass over the
-                # row; the update contracts earlier rounding, so the cache cannot drift.
-                h, wx = half_sq[j], float(dots[j])
-                half_sq[j] = h + eps_n * (wx - 2.0 * h) + b * (half_xx - wx + h)
-        np.multiply(diff, eps_b, diff)
-        np.add(row1, diff, row1)
-        w1 = self._w[s1]
-        half_sq[s1] = 0.5 * float(w1.dot(w1))
+                half_sq[j] = cc * half_sq[j] + ec * float(dots[j]) + ee
         # Denormal guard: a pixel that is exactly 0 in every input the node wins decays
         # by (1 - eps_b) per win into float32's denormal range, where arithmetic (the
         # GEMV above included) is some 30 times slower. Every few wins, values below
         # _FLUSH_BELOW are set to 0 before they get there (see _flush_row).
-        wins = self._wins[s1] + 1
-        self._wins[s1] = wins
-        if wins % _FLUSH_EVERY_WINS == 0:
+        won = wins[s1] + 1
+        wins[s1] = won
+        if won % _FLUSH_EVERY_WINS == 0:
             _flush_row(row1)
 
         # "if s1 and s2 are connected by an edge, set the age of the edge to 0, else
@@ -394,23 +412,22 @@ class GrowingNeuralGas:
         # "if edges are older than age threshold then remove edges"; "remove isolated
         # neurons". Only s1's edges aged this step and every other edge was within the
         # threshold already, so only they can expire and only s1's neighbours can be
-        # left isolated (s1 keeps its edge to s2).
-        max_age = params.max_edge_age
-        expired = [j for j, age in n1.items() if age > max_age]
-        for j in expired:
-            del n1[j]
-            del adj[j][s1]
-            if not adj[j]:
-                self._remove_slot(j)
+        # left isolated (s1 keeps its edge to s2, just refreshed).
+        if expired is not None:
+            for j in expired:
+                if j != s2:
+                    del n1[j]
+                    del adj[j][s1]
+                    if not adj[j]:
+                        self._remove_slot(j)
 
         # "if (current iteration is a multiple of lambda) and (maximum node count =
         # false)": insert a node between the largest-error node and its neighbour.
-        steps = self._n_steps
-        if steps % params.insert_every == 0 and self._n_live < params.max_nodes:
+        if steps % insert_every == 0 and self._n_live < max_nodes:
             self._insert_node()
 
         # "decrease error value of all nodes" (free slots stay at -inf).
-        np.multiply(self._err, 1.0 - params.error_decay, self._err)
+        np.multiply(err, keep_error, err)
 
         if steps % _RENORMALISE_EVERY == 0:
             self._renormalise_provenance()

@@ -104,7 +104,7 @@ def _record_robots(config_dict: dict, robot_ids, out_dir: str, previews: bool, r
     n = config.frames
     h, w = PREPROCESSED_SHAPE
     frames = {r: np.empty((n, h, w), np.uint8) for r in robot_ids}
-    poses = {r: np.empty((n, 3), np.float64) for r in config.robots}
+    poses = {r: np.empty((n, 3), np.float64) for r in config.robots}  # recorded robots only
     times = np.empty(n, np.float64)
     thumbs_at = set(thumb_indices(n))
     thumbs = {r: [] for r in robot_ids}

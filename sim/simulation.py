@@ -74,12 +74,13 @@ class CampusSim:
         self.campus = Campus(config, streams["campus"])
         self.model = self.campus.compile()
         self.data = mujoco.MjData(self.model)
-        self.robot_ids = tuple(config.robots)
+        self.robot_ids = tuple(config.robots)       # recorded
+        self.driven_ids = tuple(ROBOT_AREAS)        # all five drive, see Campus
         self._qpos = {}
         self._chassis = {}
         self._act = {}
         self.controllers = {}
-        for rid in self.robot_ids:
+        for rid in self.driven_ids:
             # The free joint sits on the attachment frame, the chassis' root body.
             chassis = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"robot{rid}/chassis")
             jnt = self.model.body_jntadr[self.model.body_rootid[chassis]]
@@ -148,7 +149,7 @@ class CampusSim:
         dt_control = self._control_every * m.opt.timestep
         for step in range(self.config.steps_per_frame):
             if step % self._control_every == 0:
-                for rid in self.robot_ids:
+                for rid in self.driven_ids:
                     x, y, yaw = self.pose(rid)
                     left, right = self.controllers[rid].command(d.time, dt_control, x, y, yaw)
                     d.ctrl[self._act[rid][0]] = left

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from dm_control import mjcf
 
-from sim.config import CameraConfig, SimConfig
+from sim.config import ROBOT_AREAS, CameraConfig, SimConfig
 from sim.textures import texture_path
 
 VISUAL = dict(contype=0, conaffinity=0)   # seen, never touched
@@ -376,7 +376,11 @@ AREA_ORIGINS = {
 
 
 class Campus:
-    """The whole world: five areas, the chosen robots on their routes, lights and sky.
+    """The whole world: five areas, five robots on their routes, lights and sky.
+
+    All five robots always drive (physics is cheap), whichever are recorded: MuJoCo
+    solves all contacts together, so leaving a robot out would change the others' last
+    bits, and a robot's stream must not depend on which others are filmed.
 
     ``rng`` (from the run's seed) sets parked-car placement and light variation.
     """
@@ -421,7 +425,7 @@ class Campus:
             self.areas[name] = area
 
         self.robots = {}
-        for robot_id in config.robots:
+        for robot_id in ROBOT_AREAS:
             robot = Robot(robot_id, cam)
             area = self.areas[area_of(robot_id)]
             set_group(robot.mjcf_model, AREA_GROUPS[area.name])
@@ -461,6 +465,4 @@ def set_group(model: mjcf.RootElement, group: int) -> None:
 
 
 def area_of(robot_id: int) -> str:
-    from sim.config import ROBOT_AREAS
-
     return ROBOT_AREAS[robot_id]

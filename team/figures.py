@@ -42,13 +42,12 @@ def _write(path: Path, img: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
-SOURCE_BGR = [(200, 80, 30), (40, 160, 40), (30, 30, 210), (180, 40, 170), (20, 150, 220), (120, 120, 0)]
-
-
 def source_colour(sources, name: str):
-    if name == "noise":
-        return (150, 150, 150)
-    return SOURCE_BGR[list(sources).index(name) % len(SOURCE_BGR)]
+    """BGR colour of a source, the same as in the memory graphs (memory.figures)."""
+    from memory.figures import source_color_map
+
+    r, g, b = source_color_map(list(sources))[name]
+    return (int(b * 255), int(g * 255), int(r * 255))
 
 
 def keyframe_montage(gng, path, title: str = "keyframes", cols: int = 6) -> None:

@@ -1,0 +1,29 @@
+# The README's two commands: `make demo` (the main job) and `make test`.
+# Both set everything up first (.ci/setup): GL libraries and the virtual environment.
+PY := .venv/bin/python
+OUT ?= out
+
+.PHONY: setup demo test reproduce bench textures clean
+
+setup:
+	@bash .ci/setup
+
+demo: setup
+	$(PY) -m team demo --out $(OUT)/demo
+
+test: setup
+	MUJOCO_GL=egl $(PY) -m pytest
+
+reproduce: setup
+	$(PY) -m team reproduce --out $(OUT)/reproduce
+
+bench: setup
+	$(PY) benchmarks/bench_sim.py
+	$(PY) benchmarks/bench_gng.py
+	$(PY) benchmarks/bench_team.py
+
+textures: setup
+	$(PY) -m sim.textures
+
+clean:
+	rm -rf $(OUT) .pytest_cache

@@ -1,0 +1,611 @@
+"""The GNG memory: Algorithm 1 step by step, Fritzke's 2-D demonstrations, provenance,
+frame skipping, bad input and the memory file. Low-dimensional inputs; image streams
+are in test_gng_images.py."""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from memory import (
+    MEMORY_FORMAT_VERSION,
+    GNGParams,
+    GrowingNeuralGas,
+    load_memory_arrays,
+)
+
+SOURCES = ("a", "b", "noise")
+FRITZKE = GNGParams(max_nodes=100, insert_every=100, eps_b=0.2, eps_n=0.006,
+                    max_edge_age=50, alpha=0.5, error_decay=0.005)
+# For hand-made cases: no insertion and no edge expiry unless a test asks for them.
+QUIET = GNGParams(max_nodes=10, insert_every=1000, eps_b=0.5, eps_n=0.1, max_edge_age=100,
+                  alpha=0.5, error_decay=0.0)
+
+
+def stream_rng(seed: int) -> np.random.Generator:
+    """The data stream's generator, derived from a SeedSequence (apart from the GNG's)."""
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
+
+
+def hand_made(tmp_path, weights, edges=(), ages=None, errors=None, provenance=None,
+              params=QUIET, sources=SOURCES, name="hand.npz") -> GrowingNeuralGas:
+    """A memory in a chosen state, through the file format (as another tool would write
+    it: the documented arrays only, no internal state)."""
+    weights = np.asarray(weights, dtype=np.float32)
+    z = len(weights)
+    if provenance is None:
+        provenance = np.zeros((z, len(sources)), dtype=np.float32)
+        provenance[:, sources.index("noise")] = 1.0
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    path = tmp_path / name
+    with open(path, "wb") as f:
+        np.savez(f, format_version=np.array(MEMORY_FORMAT_VERSION), weights=weights,
+                 provenance=np.asarray(provenance, dtype=np.float32),
+                 sources=np.array(sources), edges=edges,
+                 edge_ages=np.zeros(len(edges), np.int64) if ages is None else np.asarray(ages, np.int64),
+                 errors=np.zeros(z) if errors is None else np.asarray(errors, np.float64),
+                 own=np.array(""), params=np.array(json.dumps(params.to_dict())))
+    return GrowingNeuralGas.load(path)
+
+
+def edge_dict(gng: GrowingNeuralGas) -> dict[tuple[int, int], int]:
+    return {tuple(e): int(a) for e, a in zip(gng.edges_.tolist(), gng.edge_ages_.tolist())}
+
+
+# ---------------------------------------------------------------- parameters
+
+
+def test_default_params_are_the_papers_experiment_settings():
+    p = GNGParams()
+    assert (p.max_nodes, p.insert_every, p.eps_b, p.eps_n, p.max_edge_age, p.alpha,
+            p.error_decay) == (50, 5, 0.95, 0.001, 2, 0.5, 0.005)
+    assert p.skip_same_winner is False
+
+
+def test_params_round_trip_through_json_and_are_frozen():
+    p = GNGParams(max_nodes=7, skip_same_winner=True, skip_distance=0.25)
+    assert GNGParams.from_dict(json.loads(json.dumps(p.to_dict()))) == p
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.max_nodes = 3
+
+
+@pytest.mark.parametrize("bad", [dict(max_nodes=1), dict(insert_every=0), dict(eps_b=0.0),
+                                 dict(eps_b=1.5), dict(eps_n=-0.1), dict(max_edge_age=-1),
+                                 dict(error_decay=1.0), dict(alpha=2.0), dict(max_nodes=5.0),
+                                 dict(skip_distance=-1.0), dict(skip_same_winner=1)])
+def test_params_out_of_range_raise(bad):
+    name = next(iter(bad))
+    with pytest.raises(ValueError, match=name):
+        GNGParams(**bad)
+
+
+def test_params_from_dict_rejects_unknown_fields():
+    with pytest.raises(ValueError, match="unknown GNGParams field"):
+        GNGParams.from_dict({"max_nodes": 5, "lambda_": 3})
+
+
+# ---------------------------------------------------------------- construction
+
+
+def test_starts_from_two_connected_noise_nodes():
+    gng = GrowingNeuralGas(dim=6, sources=SOURCES, random_state=0)
+    assert gng.n_nodes_ == 2 and gng.n_inputs_ == 0
+    assert gng.weights_.dtype == np.float32 and gng.weights_.shape == (2, 6)
+    assert np.all((gng.weights_ >= 0) & (gng.weights_ < 1))
+    np.testing.assert_array_equal(gng.provenance_, [[0, 0, 1], [0, 0, 1]])
+    np.testing.assert_array_equal(gng.edges_, [[0, 1]])
+    np.testing.assert_array_equal(gng.edge_ages_, [0])
+    np.testing.assert_array_equal(gng.errors_, [0.0, 0.0])
+    assert gng.clusters()[0].tolist() == [0, 1]
+
+
+def test_start_nodes_come_from_random_state_only():
+    same = [GrowingNeuralGas(5, SOURCES, random_state=s).weights_ for s in
+            (3, np.random.SeedSequence(3), np.random.default_rng(3))]
+    np.testing.assert_array_equal(same[0], same[1])
+    np.testing.assert_array_equal(same[0], same[2])
+    expected = np.random.default_rng(3).random((2, 5), dtype=np.float32)
+    np.testing.assert_array_equal(same[0], expected)
+    other = GrowingNeuralGas(5, SOURCES, random_state=4).weights_
+    assert not np.array_equal(same[0], other)
+
+
+def test_hyperparameters_are_stored_as_given():
+    params = GNGParams(max_nodes=9)
+    gng = GrowingNeuralGas(dim=3, sources=["x", "noise"], params=params, random_state=11)
+    assert gng.params is params and gng.random_state == 11 and gng.dim == 3
+    assert gng.sources == ("x", "noise")
+
+
+def test_sources_without_noise_raise():
+    with pytest.raises(ValueError, match="noise"):
+        GrowingNeuralGas(dim=3, sources=["robot1", "robot2"], random_state=0)
+
+
+def test_memory_package_imports_no_robot_code():
+    code = ("import sys, memory; memory.draw_memory; "
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'mujoco', 'sim', 'team', 'dm_control'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+# ---------------------------------------------------------------- Algorithm 1, step by step
+
+
+def test_winner_moves_by_eps_b_and_its_neighbours_by_eps_n(tmp_path):
+    # A-B and A-C are edges; D hangs off C and is not A's neighbour.
+    w = [[0.0, 0.0], [1.0, 0.0], [0.0, 3.0], [0.0, 6.0]]
+    gng = hand_made(tmp_path, w, edges=[(0, 1), (0, 2), (2, 3)])
+    x = np.array([0.2, 0.1])
+    gng.partial_fit(x, "a")
+    w0, w1 = np.array(w, dtype=np.float64), gng.weights_.astype(np.float64)
+    np.testing.assert_allclose(w1[0], w0[0] + 0.5 * (x - w0[0]), rtol=1e-6)  # eps_b
+    np.testing.assert_allclose(w1[1], w0[1] + 0.1 * (x - w0[1]), rtol=1e-6)  # eps_n
+    np.testing.assert_allclose(w1[2], w0[2] + 0.1 * (x - w0[2]), rtol=1e-6)
+    np.testing.assert_array_equal(w1[3], w0[3])  # not a neighbour of the winner
+    # Provenance by the same rule and rate, towards q = all on "a".
+    np.testing.assert_allclose(gng.provenance_[0], [0.5, 0, 0.5], atol=1e-7)
+    np.testing.assert_allclose(gng.provenance_[1], [0.1, 0, 0.9], atol=1e-7)
+    np.testing.assert_allclose(gng.provenance_[3], [0, 0, 1], atol=0)
+
+
+def test_winner_error_gains_squared_distance_before_moving(tmp_path):
+    params = dataclasses.replace(QUIET, error_decay=0.1)
+    gng = hand_made(tmp_path, [[0, 0], [4, 0]], edges=[(0, 1)], errors=[1.0, 2.0],
+                    params=params)
+    gng.partial_fit([0.3, 0.4], "a")  # |x - w_0|^2 = 0.25
+    np.testing.assert_allclose(gng.errors_, [(1.0 + 0.25) * 0.9, 2.0 * 0.9], rtol=1e-7)
+
+
+def test_edge_between_winner_and_runner_up_created_at_age_zero(tmp_path):
+    # A-C and B-D exist; an input next to A, with B second nearest.
+    w = [[0, 0], [1, 0], [0, 5], [1, 5]]
+    gng = hand_made(tmp_path, w, edges=[(0, 2), (1, 3)], ages=[3, 4])
+    gng.partial_fit([0.4, 0.0], "a")
+    assert edge_dict(gng) == {(0, 1): 0, (0, 2): 4, (1, 3): 4}  # A's edges aged, s1-s2 new
+
+
+def test_existing_edge_between_winner_and_runner_up_refreshed_to_age_zero(tmp_path):
+    w = [[0, 0], [1, 0], [0, 5]]
+    gng = hand_made(tmp_path, w, edges=[(0, 1), (0, 2)], ages=[7, 1])
+    gng.partial_fit([0.4, 0.0], "a")
+    assert edge_dict(gng) == {(0, 1): 0, (0, 2): 2}
+
+
+def test_edge_older_than_max_age_removed_with_the_node_it_isolates(tmp_path):
+    params = dataclasses.replace(QUIET, max_edge_age=2)
+    # A-C at age 2 goes to 3 > 2: removed, and C has no other edge: removed too.
+    # A-D at age 1 goes to 2, not older than the maximum: kept.
+    w = [[0, 0], [1, 0], [0, 5], [5, 5]]
+    gng = hand_made(tmp_path, w, edges=[(0, 1), (0, 2), (0, 3)], ages=[0, 2, 1],
+                    params=params)
+    gng.partial_fit([0.4, 0.0], "a")
+    assert gng.n_nodes_ == 3
+    # D, a neighbour that moved by eps_n, is now node 2.
+    np.testing.assert_allclose(gng.weights_[2], [5 + 0.1 * (0.4 - 5), 5 - 0.1 * 5], rtol=1e-6)
+    assert edge_dict(gng) == {(0, 1): 0, (0, 2): 2}
+
+
+def test_node_inserted_between_largest_error_node_and_its_largest_error_neighbour(tmp_path):
+    params = dataclasses.replace(QUIET, insert_every=1, alpha=0.5, error_decay=0.01)
+    # U (node 0) has the largest error; of its neighbours V1 (1) and V2 (2), V2 has
+    # the larger. The input sits exactly on node 3 (error unchanged: distance 0).
+    w = [[0, 0], [2, 0], [0, 2], [9, 9], [9, 8]]
+    prov = [[1, 0, 0], [0, 1, 0], [0.5, 0.5, 0], [0, 0, 1], [0, 0, 1]]
+    gng = hand_made(tmp_path, w, edges=[(0, 1), (0, 2), (3, 4)], errors=[10, 4, 6, 1, 0],
+                    provenance=prov, params=params)
+    gng.partial_fit([9, 9], "noise")
+    assert gng.n_nodes_ == 6
+    np.testing.assert_allclose(gng.weights_[5], [0, 1])  # halfway between U and V2
+    np.testing.assert_allclose(gng.provenance_[5], [0.75, 0.25, 0])  # mean of parents
+    edges = edge_dict(gng)
+    assert (0, 2) not in edges and edges[(0, 5)] == 0 and edges[(2, 5)] == 0
+    assert (0, 1) in edges
+    # alpha on U and V2, r takes U's new error, then every error decays by 1 - 0.01.
+    np.testing.assert_allclose(gng.errors_, np.array([5, 4, 3, 1, 0, 5]) * 0.99, rtol=1e-12)
+
+
+def test_insertion_only_every_lambda_learning_steps_and_below_max_nodes(tmp_path):
+    params = dataclasses.replace(QUIET, insert_every=3, max_nodes=4)
+    gng = hand_made(tmp_path, [[0, 0], [1, 0]], edges=[(0, 1)], errors=[1.0, 0.5],
+                    params=params)
+    counts = []
+    for _ in range(9):
+        gng.partial_fit([0.0, 0.0], "a")
+        counts.append(gng.n_nodes_)
+    assert counts == [2, 2, 3, 3, 3, 4, 4, 4, 4]  # inputs 3 and 6; then max_nodes
+
+
+def test_insertion_skipped_when_largest_error_node_has_no_neighbour(tmp_path):
+    # A file may hold an isolated node; if it has the largest error there is nothing to
+    # insert towards, and the insertion is skipped.
+    params = dataclasses.replace(QUIET, insert_every=1)
+    gng = hand_made(tmp_path, [[0, 0], [1, 0], [7, 7]], edges=[(0, 1)], errors=[1, 1, 50],
+                    params=params)
+    gng.partial_fit([0.0, 0.0], "a")
+    assert gng.n_nodes_ == 3
+    assert edge_dict(gng) == {(0, 1): 0}
+
+
+def test_errors_decay_by_one_minus_error_decay_per_input(tmp_path):
+    params = dataclasses.replace(QUIET, error_decay=0.005)
+    gng = hand_made(tmp_path, [[0, 0], [1, 0], [3, 3]], edges=[(0, 1), (1, 2)],
+                    errors=[2.0, 3.0, 5.0], params=params)
+    for _ in range(10):
+        gng.partial_fit([0.0, 0.0], "a")  # exactly on node 0: adds 0 error
+    np.testing.assert_allclose(gng.errors_, np.array([2.0, 3.0, 5.0]) * 0.995**10, rtol=1e-12)
+
+
+class ReferenceGNG:
+    """Algorithm 1 written plainly (no caches, no tricks), for comparison.
+
+    Slots are reused lowest first, as in the memory, so node numbering matches.
+    """
+
+    def __init__(self, w0, params, n_sources, noise):
+        self.p = params
+        self.w = {0: w0[0].astype(np.float32), 1: w0[1].astype(np.float32)}
+        q = np.zeros(n_sources, np.float32)
+        q[noise] = 1
+        self.prov = {0: q.copy(), 1: q.copy()}
+        self.err = {0: 0.0, 1: 0.0}
+        self.age = {(0, 1): 0}
+        self.free = list(range(2, params.max_nodes))
+        self.t = 0
+
+    def nbrs(self, i):
+        return [b if a == i else a for (a, b) in self.age if i in (a, b)]
+
+    def fit(self, x, q):
+        p, x = self.p, np.asarray(x, np.float32)
+        self.t += 1
+        slots = sorted(self.w)
+        d = [float(np.sum((x.astype(np.float64) - self.w[s]) ** 2)) for s in slots]
+        order = np.argsort(d, kind="stable")
+        s1, s2 = slots[order[0]], slots[order[1]]
+        for n in self.nbrs(s1):
+            self.age[tuple(sorted((s1, n)))] += 1
+        diff = x - self.w[s1]
+        self.err[s1] += float(diff.dot(diff))
+        self.w[s1] = self.w[s1] + np.float32(p.eps_b) * diff
+        self.prov[s1] = self.prov[s1] + np.float32(p.eps_b) * (q - self.prov[s1])
+        for n in self.nbrs(s1):
+            self.w[n] = self.w[n] + np.float32(p.eps_n) * (x - self.w[n])
+            self.prov[n] = self.prov[n] + np.float32(p.eps_n) * (q - self.prov[n])
+        self.age[tuple(sorted((s1, s2)))] = 0
+        for e in [e for e, a in self.age.items() if a > p.max_edge_age]:
+            del self.age[e]
+        for s in [s for s in self.w if not self.nbrs(s)]:
+            del self.w[s], self.prov[s], self.err[s]
+            heapq.heappush(self.free, s)
+        if self.t % p.insert_every == 0 and len(self.w) < p.max_nodes:
+            u = max(sorted(self.w), key=lambda s: self.err[s])
+            v = max(sorted(self.nbrs(u)), key=lambda s: self.err[s])
+            r = heapq.heappop(self.free)
+            self.w[r] = (self.w[u] + self.w[v]) * np.float32(0.5)
+            self.prov[r] = (self.prov[u] + self.prov[v]) * np.float32(0.5)
+            del self.age[tuple(sorted((u, v)))]
+            self.age[tuple(sorted((u, r)))] = 0
+            self.age[tuple(sorted((v, r)))] = 0
+            self.err[u] *= p.alpha
+            self.err[v] *= p.alpha
+            self.err[r] = self.err[u]
+        for s in self.err:
+            self.err[s] *= 1 - p.error_decay
+
+
+def test_matches_a_plain_reference_implementation_step_for_step():
+    params = GNGParams(max_nodes=30, insert_every=7, eps_b=0.3, eps_n=0.02, max_edge_age=6,
+                       alpha=0.5, error_decay=0.005)
+    gng = GrowingNeuralGas(dim=3, sources=SOURCES, params=params, random_state=5)
+    ref = ReferenceGNG(gng.weights_, params, 3, 2)
+    rng = stream_rng(1)
+    centres = rng.random((4, 3)) * 4
+    for t in range(3000):
+        x = centres[rng.integers(4)] + rng.normal(0, 0.3, 3)
+        q = rng.dirichlet([1, 1, 1])
+        gng.partial_fit(x, q)
+        ref.fit(x, (q / q.sum()).astype(np.float32))
+        if t % 100 == 99 or t < 20:
+            slots = sorted(ref.w)
+            index = {s: i for i, s in enumerate(slots)}
+            assert gng.n_nodes_ == len(slots), f"input {t}"
+            np.testing.assert_allclose(gng.weights_, [ref.w[s] for s in slots], atol=1e-5)
+            np.testing.assert_allclose(gng.provenance_, [ref.prov[s] for s in slots], atol=1e-5)
+            np.testing.assert_allclose(gng.errors_, [ref.err[s] for s in slots], rtol=1e-4)
+            expected = {tuple(sorted((index[a], index[b]))): age for (a, b), age in ref.age.items()}
+            assert edge_dict(gng) == expected, f"input {t}"
+    assert gng.n_nodes_ > 10
+
+
+def test_predict_gives_the_nearest_node():
+    gng = GrowingNeuralGas(dim=5, sources=SOURCES, params=GNGParams(max_nodes=20, insert_every=2),
+                           random_state=0)
+    rng = stream_rng(2)
+    for _ in range(300):
+        gng.partial_fit(rng.random(5), "a")
+    X = rng.random((200, 5))
+    d = ((X[:, None, :] - gng.weights_[None, :, :].astype(np.float64)) ** 2).sum(axis=2)
+    np.testing.assert_array_equal(gng.predict(X), d.argmin(axis=1))
+    assert gng.predict(X[0]).shape == (1,)
+
+
+def test_clusters_keyframes_and_dominant_source(tmp_path):
+    w = [[0, 0], [9, 9], [1, 0], [9, 8], [5, 0]]
+    prov = [[1, 0, 0], [0, 0.4, 0.6], [0.5, 0.5, 0], [0.2, 0.7, 0.1], [0, 0, 1]]
+    gng = hand_made(tmp_path, w, edges=[(1, 3), (0, 2), (2, 4)], provenance=prov)
+    clusters = gng.clusters()
+    assert [c.tolist() for c in clusters] == [[0, 2, 4], [1, 3]]  # by smallest index
+    vector, provenance = gng.keyframe(1)
+    np.testing.assert_allclose(vector, [9, 8.5])
+    np.testing.assert_allclose(provenance, [0.1, 0.55, 0.35], rtol=1e-6)
+    assert vector.dtype == np.float32 and provenance.dtype == np.float32
+    np.testing.assert_array_equal(gng.dominant_source(), [0, 2, 0, 1, 2])
+    with pytest.raises(IndexError):
+        gng.keyframe(2)
+
+
+# ---------------------------------------------------------------- Fritzke's demonstrations
+
+
+def two_squares(n, seed):
+    rng = stream_rng(seed)
+    pts = rng.random((n, 2)) * 0.3
+    pts += np.where(rng.integers(0, 2, n)[:, None] == 0, 0.1, 0.6)
+    return pts
+
+
+def test_two_disjoint_squares_give_two_clusters_inside_the_squares():
+    gng = GrowingNeuralGas(dim=2, sources=["data", "noise"], params=FRITZKE, random_state=0)
+    for x in two_squares(20_000, seed=7):
+        gng.partial_fit(x, "data")
+    assert gng.n_nodes_ == 100
+    clusters = gng.clusters()
+    assert len(clusters) == 2
+    w = gng.weights_
+    in_a = np.all((w >= 0.1) & (w <= 0.4), axis=1)
+    in_b = np.all((w >= 0.6) & (w <= 0.9), axis=1)
+    assert np.mean(in_a | in_b) >= 0.95
+    # Each cluster lies in one square.
+    for c in clusters:
+        assert in_a[c].all() or in_b[c].all()
+
+
+def test_ring_gives_one_cluster():
+    rng = stream_rng(8)
+    angle = rng.random(20_000) * 2 * np.pi
+    radius = 0.3 + 0.1 * rng.random(20_000)
+    ring = np.column_stack([0.5 + radius * np.cos(angle), 0.5 + radius * np.sin(angle)])
+    gng = GrowingNeuralGas(dim=2, sources=["data", "noise"], params=FRITZKE, random_state=0)
+    for x in ring:
+        gng.partial_fit(x, "data")
+    assert len(gng.clusters()) == 1
+    r = np.hypot(*(gng.weights_ - 0.5).T)
+    assert np.mean((r > 0.28) & (r < 0.42)) >= 0.95
+
+
+def test_same_random_state_and_stream_give_identical_memories():
+    runs = []
+    for _ in range(2):
+        gng = GrowingNeuralGas(dim=2, sources=["data", "noise"], params=FRITZKE,
+                               random_state=np.random.SeedSequence(42))
+        for x in two_squares(6000, seed=9):
+            gng.partial_fit(x, "data")
+        runs.append(gng)
+    a, b = runs
+    for name in ("weights_", "provenance_", "errors_", "edges_", "edge_ages_"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+# ---------------------------------------------------------------- provenance
+
+
+def test_provenance_rows_stay_on_the_simplex_through_100000_inputs():
+    gng = GrowingNeuralGas(dim=4, sources=["r1", "r2", "r3", "noise"],
+                           params=GNGParams(max_nodes=30, insert_every=3), random_state=0)
+    rng = stream_rng(3)
+    xs = rng.random((100_000, 4))
+    qs = rng.dirichlet([0.3] * 4, size=100_000)
+    names = ["r1", "r2", "r3", None]
+    for t in range(100_000):
+        name = names[t % 4]
+        gng.partial_fit(xs[t], name if name else qs[t])
+        if t % 997 == 0 or t == 99_999:
+            p = gng.provenance_
+            assert p.min() >= 0.0, t
+            assert np.abs(p.sum(axis=1) - 1).max() <= 1e-5, t
+    _, kp = gng.keyframe(0)
+    assert abs(float(kp.sum()) - 1) <= 1e-6
+
+
+def test_provenance_as_source_name_equals_one_hot_vector():
+    a = GrowingNeuralGas(dim=3, sources=SOURCES, random_state=1)
+    b = GrowingNeuralGas(dim=3, sources=SOURCES, random_state=1)
+    rng = stream_rng(4)
+    for _ in range(200):
+        x = rng.random(3)
+        a.partial_fit(x, "b")
+        b.partial_fit(x, np.array([0.0, 1.0, 0.0]))
+    np.testing.assert_array_equal(a.weights_, b.weights_)
+    np.testing.assert_array_equal(a.provenance_, b.provenance_)
+
+
+# ---------------------------------------------------------------- frame skipping
+
+
+def test_frame_skipping_is_off_by_default():
+    gng = GrowingNeuralGas(dim=4, sources=SOURCES, random_state=0)
+    x = np.full(4, 0.5)
+    gng.partial_fit(x, "a")
+    before = gng.weights_
+    gng.partial_fit(x, "a")
+    assert gng.n_skipped_ == 0 and gng.n_inputs_ == 2
+    assert not np.array_equal(before, gng.weights_)
+
+
+def test_frame_skipping_skips_a_repeated_input_without_learning():
+    params = GNGParams(skip_same_winner=True, skip_distance=0.1)
+    gng = GrowingNeuralGas(dim=4, sources=SOURCES, params=params, random_state=0)
+    x = np.full(4, 0.5)
+    gng.partial_fit(x, "a")  # learnt: the winner moves to within 0.05 of x
+    state = (gng.weights_, gng.provenance_, gng.errors_, gng.edges_, gng.edge_ages_)
+    gng.partial_fit(x, "a")
+    gng.partial_fit(x, "b")  # provenance does not matter: nothing is learnt
+    assert gng.n_skipped_ == 2 and gng.n_inputs_ == 3
+    for before, after in zip(state, (gng.weights_, gng.provenance_, gng.errors_, gng.edges_,
+                                     gng.edge_ages_)):
+        np.testing.assert_array_equal(before, after)
+    gng.partial_fit(np.zeros(4), "a")  # far from the previous winner: learnt
+    assert gng.n_skipped_ == 2 and gng.n_inputs_ == 4
+
+
+def test_skipped_inputs_do_not_count_towards_insertion(tmp_path):
+    params = dataclasses.replace(QUIET, insert_every=2, skip_same_winner=True,
+                                 skip_distance=1.0)
+    gng = hand_made(tmp_path, [[0, 0], [5, 0]], edges=[(0, 1)], errors=[1, 1], params=params)
+    gng.partial_fit([0.0, 0.0], "a")  # learning step 1
+    gng.partial_fit([0.0, 0.0], "a")  # same winner, distance 0: skipped
+    assert gng.n_nodes_ == 2 and gng.n_skipped_ == 1
+    gng.partial_fit([5.0, 0.0], "a")  # learning step 2: insertion
+    assert gng.n_nodes_ == 3
+
+
+# ---------------------------------------------------------------- bad input
+
+
+@pytest.fixture
+def gng3():
+    return GrowingNeuralGas(dim=3, sources=SOURCES, random_state=0)
+
+
+@pytest.mark.parametrize("x, provenance, message", [
+    (np.zeros(4), "a", r"shape \(4,\), expected \(3,\)"),
+    (np.zeros((3, 1)), "a", "shape"),
+    (np.array([0.0, np.nan, 0.0]), "a", "NaN or inf"),
+    (np.array([0.0, np.inf, 0.0]), "a", "NaN or inf"),
+    (np.array([-np.inf, 0.0, 0.0]), "a", "NaN or inf"),
+    (np.zeros(3), [0.5, 0.5], r"provenance has shape \(2,\)"),
+    (np.zeros(3), [1.2, -0.2, 0.0], "negative"),
+    (np.zeros(3), [0.5, 0.4, 0.0], "sums to 0.9"),
+    (np.zeros(3), [0.5, np.nan, 0.5], "NaN"),
+    (np.zeros(3), "robot9", "unknown source 'robot9'"),
+])
+def test_bad_input_raises_value_error_and_changes_nothing(gng3, x, provenance, message):
+    before = gng3.weights_
+    with pytest.raises(ValueError, match=message):
+        gng3.partial_fit(x, provenance)
+    np.testing.assert_array_equal(before, gng3.weights_)
+    assert gng3.n_inputs_ == 0
+
+
+def test_provenance_within_tolerance_is_accepted_and_renormalised(gng3):
+    gng3.partial_fit(np.zeros(3), [0.50004, 0.5, 0.0])
+    assert np.abs(gng3.provenance_.sum(axis=1) - 1).max() <= 1e-6
+
+
+# ---------------------------------------------------------------- the memory file
+
+
+def trained(params=GNGParams(max_nodes=20, insert_every=2), n=400, seed=0, dim=6):
+    gng = GrowingNeuralGas(dim=dim, sources=SOURCES, params=params, random_state=seed)
+    rng = stream_rng(seed)
+    for t in range(n):
+        gng.partial_fit(rng.random(dim), ["a", "b"][t % 2] if t % 3 else rng.dirichlet([1, 1, 1]))
+    return gng, rng
+
+
+def test_memory_file_holds_the_documented_arrays(tmp_path):
+    gng, _ = trained()
+    path = tmp_path / "robot1_memory.npz"
+    gng.save(path, own="a")
+    assert sorted(os.listdir(tmp_path)) == ["robot1_memory.npz"]  # no temp file left over
+    with np.load(path, allow_pickle=False) as f:
+        assert f["weights"].dtype == np.float32 and f["weights"].shape == (gng.n_nodes_, 6)
+        assert f["provenance"].dtype == np.float32
+        assert f["sources"].tolist() == list(SOURCES) and f["sources"].dtype.kind == "U"
+        assert f["edges"].dtype == np.int64 and f["edges"].shape[1] == 2
+        assert f["edge_ages"].dtype == np.int64
+        assert f["errors"].dtype == np.float64
+        assert f["own"].shape == () and str(f["own"]) == "a"
+        assert int(f["format_version"]) == MEMORY_FORMAT_VERSION == 1
+        assert GNGParams.from_dict(json.loads(str(f["params"]))) == gng.params
+        np.testing.assert_array_equal(f["weights"], gng.weights_)
+        np.testing.assert_array_equal(f["edges"], gng.edges_)
+    arrays = load_memory_arrays(path, dim=6)
+    assert arrays["own"] == "a" and arrays["sources"] == SOURCES
+    np.testing.assert_array_equal(arrays["provenance"], gng.provenance_)
+
+
+def test_save_is_written_to_the_path_as_given(tmp_path):
+    gng, _ = trained(n=10)
+    gng.save(tmp_path / "memory")  # no .npz appended
+    assert (tmp_path / "memory").exists() and not (tmp_path / "memory.npz").exists()
+    assert load_memory_arrays(tmp_path / "memory")["own"] == ""
+    with pytest.raises(ValueError, match="own"):
+        gng.save(tmp_path / "m.npz", own="robot7")
+
+
+@pytest.mark.parametrize("skipping", [False, True])
+def test_save_then_load_gives_identical_arrays_and_identical_further_learning(tmp_path, skipping):
+    params = GNGParams(max_nodes=20, insert_every=2, skip_same_winner=skipping, skip_distance=0.3)
+    gng, rng = trained(params=params)
+    gng.save(tmp_path / "m.npz")
+    copy = GrowingNeuralGas.load(tmp_path / "m.npz", dim=6)
+    names = ("weights_", "provenance_", "errors_", "edges_", "edge_ages_")
+    for name in names:
+        np.testing.assert_array_equal(getattr(gng, name), getattr(copy, name))
+    assert (copy.n_inputs_, copy.n_skipped_, copy.params, copy.sources) == (
+        gng.n_inputs_, gng.n_skipped_, gng.params, gng.sources)
+    for t in range(400):
+        x = rng.random(6) if t % 5 else copy.weights_[0] * 0.99  # some near-repeats
+        q = ["a", "b", "noise"][t % 3]
+        gng.partial_fit(x, q)
+        copy.partial_fit(x, q)
+    for name in names:
+        np.testing.assert_array_equal(getattr(gng, name), getattr(copy, name))
+    assert (copy.n_inputs_, copy.n_skipped_) == (gng.n_inputs_, gng.n_skipped_)
+    if skipping:
+        assert gng.n_skipped_ > 0
+
+
+def test_load_rejects_another_format_version(tmp_path):
+    gng, _ = trained(n=10)
+    gng.save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz", allow_pickle=False) as f:
+        arrays = dict(f)
+    arrays["format_version"] = np.array(2)
+    with open(tmp_path / "v2.npz", "wb") as f:
+        np.savez(f, **arrays)
+    with pytest.raises(ValueError, match="format version 2"):
+        GrowingNeuralGas.load(tmp_path / "v2.npz")
+
+
+def test_load_rejects_another_dimension(tmp_path):
+    gng, _ = trained(n=10)
+    gng.save(tmp_path / "m.npz")
+    with pytest.raises(ValueError, match="dimension 6, expected 4800"):
+        GrowingNeuralGas.load(tmp_path / "m.npz", dim=4800)
+    with pytest.raises(ValueError, match="dimension 6, expected 4800"):
+        load_memory_arrays(tmp_path / "m.npz", dim=4800)
+
+
+def test_load_rejects_files_that_are_not_memory_files(tmp_path):
+    (tmp_path / "text.npz").write_text("not a memory")
+    with pytest.raises(ValueError, match="not a memory file"):
+        GrowingNeuralGas.load(tmp_path / "text.npz")
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    with pytest.raises(ValueError, match="not a memory file"):
+        GrowingNeuralGas.load(tmp_path / "array.npy")
+    with open(tmp_path / "frames.npz", "wb") as f:
+        np.savez(f, frames=np.zeros((2, 60, 80), np.uint8))
+    with pytest.raises(ValueError, match="missing arrays"):
+        GrowingNeuralGas.load(tmp_path / "frames.npz")
+    with pytest.raises(FileNotFoundError):
+        GrowingNeuralGas.load(tmp_path / "absent.npz")

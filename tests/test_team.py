@@ -1,0 +1,166 @@
+"""The team: Algorithm 2, keyframe sharing, the blind robot and the share percentage."""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from memory import load_memory_arrays
+from team.messages import KeyframeMessage
+from team.run import run_team
+from team.sources import DatasetSource
+from team.team import BLIND_ID, Team, TeamConfig
+
+
+def _run(dataset, out, team=(1, 2, 3), period=15, rounds=2500, blind=False, seed=0, loop=False):
+    config = TeamConfig(team=tuple(team), period=period, blind=blind, seed=seed, rounds=rounds)
+    return run_team(config, DatasetSource(dataset, config.team, rounds, loop=loop), out, figures=False, progress=False)
+
+
+def _dominant(path):
+    m = load_memory_arrays(path)
+    sources = [str(s) for s in m["sources"]]
+    return [sources[k] for k in np.argmax(m["provenance"], axis=1)], str(m["own"])
+
+
+def test_share_percent_is_the_papers_formula_on_the_saved_memories(dataset_2500, tmp_path):
+    result = _run(dataset_2500, tmp_path, team=(1, 2, 3, 4), period=15)
+    fractions = []
+    for r in result["robots"]:
+        dominant, own = _dominant(tmp_path / f"robot{r['id']}_memory.npz")
+        assert own == f"robot{r['id']}"
+        x = sum(d != own for d in dominant)
+        assert (r["nodes"], r["not_own"]) == (len(dominant), x)
+        assert r["share_percent"] == pytest.approx(100.0 * x / len(dominant))
+        fractions.append(x / len(dominant))
+    assert result["team_share_percent"] == pytest.approx(100.0 / 4 * sum(fractions))
+    on_disk = json.loads((tmp_path / "result.json").read_text())
+    assert on_disk["team_share_percent"] == pytest.approx(result["team_share_percent"])
+
+
+def test_period_longer_than_the_run_means_no_sharing(dataset_2500, tmp_path):
+    result = _run(dataset_2500, tmp_path, team=(1, 2, 3), period=10_000, rounds=1000)
+    assert result["keyframes_sent"] == 0
+    for r in result["robots"]:
+        dominant, own = _dominant(tmp_path / f"robot{r['id']}_memory.npz")
+        assert all(d in (own, "noise") for d in dominant), dominant
+
+
+def test_sharing_every_5_rounds_puts_teammates_in_every_memory(dataset_2500, tmp_path):
+    result = _run(dataset_2500, tmp_path, team=(1, 2, 3, 4, 5), period=5)
+    for r in result["robots"]:
+        dominant, own = _dominant(tmp_path / f"robot{r['id']}_memory.npz")
+        teammates = {d for d in dominant if d not in (own, "noise")}
+        assert len(teammates) >= 2, (own, r["composition"])
+        assert r["not_own"] > 0
+
+
+def test_share_is_traced_and_the_late_window_mean_reported(dataset_2500, tmp_path):
+    result = _run(dataset_2500, tmp_path, team=(1, 2), period=5, rounds=1000)
+    trace = result["trace"]
+    rounds = np.array(trace["round"])
+    assert rounds[-1] == 1000 and len(rounds) == 100
+    late = np.array(trace["team_share_percent"])[rounds > 800]
+    assert result["team_share_percent_late"] == pytest.approx(late.mean())
+    assert trace["team_share_percent"][-1] == pytest.approx(result["team_share_percent"])
+    for r in result["robots"]:
+        assert r["share_percent_late"] == pytest.approx(np.mean(np.array(trace["robots"][r["name"]]["share_percent"])[rounds > 800]))
+
+
+def test_blind_robot_memory_is_all_foreign(dataset_2500, tmp_path):
+    result = _run(dataset_2500, tmp_path, team=(1, 2, 3, 4), period=5, blind=True)
+    blind = [r for r in result["robots"] if r["blind"]]
+    assert len(blind) == 1 and blind[0]["id"] == BLIND_ID and blind[0]["area"] is None
+    assert result["blind"] is True
+    dominant, own = _dominant(tmp_path / f"robot{BLIND_ID}_memory.npz")
+    assert own == ""
+    assert not any(d == f"robot{BLIND_ID}" for d in dominant)
+    learned = {d for d in dominant if d != "noise"}
+    assert learned and learned <= {"robot1", "robot2", "robot3", "robot4"}
+    # The blind robot is reported on its own, not in the team's share percentage.
+    sighted = [r["share_percent"] for r in result["robots"] if not r["blind"]]
+    assert result["team_share_percent"] == pytest.approx(np.mean(sighted))
+
+
+def test_provenance_agrees_with_appearance_for_most_nodes(dataset_2500, tmp_path):
+    result = _run(dataset_2500, tmp_path, team=(1, 2, 3, 4, 5), period=15)
+    assert result["appearance_agreement"] >= 0.8, result["appearance_agreement"]
+
+
+def test_same_seed_same_result_and_memories(small_dataset, tmp_path):
+    a = _run(small_dataset, tmp_path / "a", team=(1, 2, 3), period=5, rounds=200, blind=True, seed=4)
+    b = _run(small_dataset, tmp_path / "b", team=(1, 2, 3), period=5, rounds=200, blind=True, seed=4)
+    assert (tmp_path / "a" / "result.json").read_bytes() == (tmp_path / "b" / "result.json").read_bytes()
+    for name in ("robot1", "robot2", "robot3", f"robot{BLIND_ID}"):
+        assert (tmp_path / "a" / f"{name}_memory.npz").read_bytes() == (tmp_path / "b" / f"{name}_memory.npz").read_bytes()
+    c = _run(small_dataset, tmp_path / "c", team=(1, 2, 3), period=5, rounds=200, blind=True, seed=5)
+    assert c["trace"] != a["trace"] or c["robots"] != a["robots"]
+
+
+def test_live_equals_learn_on_a_short_run(tmp_path):
+    assert run_cli("dataset", "--out", tmp_path / "ds", "--seed", 9, "--frames", 60, "--quiet").returncode == 0
+    learn = run_cli("learn", tmp_path / "ds", "--team", "1,2,3", "--period", 5, "--seed", 9, "--out", tmp_path / "learn", "--quiet", "--no-figures")
+    live = run_cli("live", "--team", "1,2,3", "--period", 5, "--frames", 60, "--seed", 9, "--out", tmp_path / "live", "--quiet", "--no-figures")
+    assert learn.returncode == 0, learn.stderr
+    assert live.returncode == 0, live.stderr
+    for r in (1, 2, 3):
+        a = load_memory_arrays(tmp_path / "learn" / f"robot{r}_memory.npz")
+        b = load_memory_arrays(tmp_path / "live" / f"robot{r}_memory.npz")
+        for key in ("weights", "provenance", "edges", "errors"):
+            np.testing.assert_array_equal(a[key], b[key])
+    ra = json.loads((tmp_path / "learn" / "result.json").read_text())
+    rb = json.loads((tmp_path / "live" / "result.json").read_text())
+    assert ra["robots"] == rb["robots"] and ra["trace"] == rb["trace"]
+
+
+def test_keyframes_arrive_one_round_later_and_in_order(small_dataset):
+    config = TeamConfig(team=(1, 2, 3), period=1, rounds=3)
+    team = Team(config)
+    source = DatasetSource(small_dataset, config.team, 3)
+    team.step(source(0))
+    assert [r.memory.n_inputs_ for r in team.robots] == [1, 1, 1]  # own frame only
+    team.step(source(1))
+    assert [r.memory.n_inputs_ for r in team.robots] == [1 + 1 + 2] * 3  # + two teammates' keyframes
+    assert team.bus.sent == 6
+
+
+def test_messages_are_plain_data():
+    msg = KeyframeMessage.make("robot2", 7, np.linspace(0, 1, 4800, dtype=np.float32), [0.25, 0.75, 0.0],
+                               ("robot1", "robot2", "noise"))
+    wire = json.dumps(msg.to_json())
+    back = KeyframeMessage.from_json(json.loads(wire))
+    assert back == msg
+    np.testing.assert_array_equal(back.vector(), np.linspace(0, 1, 4800, dtype=np.float32))
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--team", "1,7"], "robot 7 is not in dataset"),
+    (["--period", "0"], "--period must be a positive"),
+    (["--period", "-3"], "--period must be a positive"),
+    (["--rounds", "500"], "pass --loop"),
+])
+def test_bad_learn_input_gets_one_line(small_dataset, tmp_path, args, words):
+    res = run_cli("learn", small_dataset.path, "--out", tmp_path / "run", "--quiet", *args)
+    assert res.returncode != 0
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], res.stderr
+
+
+def test_loop_replays_the_patrol(small_dataset, tmp_path):
+    result = _run(small_dataset, tmp_path, team=(1, 2), period=5, rounds=450, loop=True)
+    assert result["rounds"] == 450 and result["trace"]["round"][-1] == 450
+
+
+def test_learn_refuses_a_dataset_that_fails_its_manifest_check(small_dataset, tmp_path):
+    import shutil
+
+    copy = tmp_path / "ds"
+    shutil.copytree(small_dataset.path, copy)
+    data = bytearray((copy / "robot2.npz").read_bytes())
+    data[-5000] ^= 0x01
+    (copy / "robot2.npz").write_bytes(bytes(data))
+    res = run_cli("learn", copy, "--team", "1,2", "--out", tmp_path / "run", "--quiet")
+    assert res.returncode != 0
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "checksum" in lines[0]
