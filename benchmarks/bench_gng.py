@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_gng.py [DATASET_DIR] [--frames 2500] [--repeats 3]
+    python benchmarks/bench_gng.py [DATASET_DIR] [--frames 2500] [--repeats 5]
 
 DATASET_DIR is a recorded dataset (robot1.npz with ``frames`` uint8 [N, 60, 80]); its
 frames / 255 are the stream. Without it a synthetic stream is made: smooth random scenes
@@ -20,11 +20,14 @@ Prints microseconds per input and inputs per second, with the paper's parameters
 then the ratios, and the cost per input at 50, 200 and 1000 max nodes (inserting every
 input so that the memory fills). Each figure is the best of ``--repeats`` runs,
 interleaved: the machine is shared and the best run is the least disturbed one.
+Multi-threaded OpenBLAS can be erratic for the larger memories on a small virtual
+machine; compare a run with ``OPENBLAS_NUM_THREADS=1``.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import platform
 import sys
@@ -81,6 +84,7 @@ def dataset_stream(directory: Path, n_frames: int) -> np.ndarray:
 
 
 def time_ours(stream: np.ndarray, params: GNGParams) -> tuple[float, int]:
+    gc.collect()  # no collection of earlier garbage inside the timing
     gng = GrowingNeuralGas(DIM, ["robot1", "noise"], params, random_state=0)
     fit = gng.partial_fit
     t0 = time.perf_counter()
@@ -92,6 +96,7 @@ def time_ours(stream: np.ndarray, params: GNGParams) -> tuple[float, int]:
 def time_minigng(stream: np.ndarray, params: GNGParams) -> float:
     from minigng import MiniGNG
 
+    gc.collect()  # no collection of earlier garbage inside the timing
     mg = MiniGNG(n_epochs=1, sigma=params.insert_every, max_units=params.max_nodes,
                  eps_b=params.eps_b, eps_n=params.eps_n, max_edge_age=params.max_edge_age,
                  alpha=params.alpha, d=1.0 - params.error_decay, untangle=False,
@@ -108,6 +113,7 @@ def time_minigng(stream: np.ndarray, params: GNGParams) -> float:
 
 def time_floor(stream: np.ndarray, n_nodes: int) -> float:
     """Nearest-node search alone: GEMV with cached squared norms, then argmin."""
+    gc.collect()  # no collection of earlier garbage inside the timing
     rng = np.random.default_rng(1)
     weights = stream[rng.choice(len(stream), n_nodes, replace=len(stream) < n_nodes)].copy()
     sq_norms = np.einsum("ij,ij->i", weights, weights).astype(np.float64)
@@ -125,6 +131,7 @@ def time_floor(stream: np.ndarray, n_nodes: int) -> float:
 
 def time_full_memory(stream: np.ndarray, max_nodes: int, n_timed: int) -> tuple[float, int]:
     """us per input once the memory has (nearly) filled, inserting every input."""
+    gc.collect()  # no collection of earlier garbage inside the timing
     params = GNGParams(max_nodes=max_nodes, insert_every=1)
     gng = GrowingNeuralGas(DIM, ["robot1", "noise"], params, random_state=0)
     i = 0

@@ -14,8 +14,8 @@ Storage, chosen for speed (the nearest-node search dominates; see benchmarks/):
   "same rule and rate" true by construction;
 * half squared norms ``|w|^2 / 2`` are cached (float64), so the winner search is one
   matrix-vector product: ``|w|^2 / 2 - w.x`` ranks nodes as ``|x - w|^2`` does; a free
-  slot has +inf there and never wins. The winner's norm is recomputed exactly after
-  each move, a neighbour's is updated from the product already computed;
+  slot has +inf there and never wins. A moved node's norm is updated from the product
+  already computed, without another pass over its row;
 * the graph is an adjacency dict per slot (``{neighbour slot: edge age}``), because the
   winner has only a few edges and Python dict operations on them cost less than numpy
   calls on tiny arrays;

@@ -49,7 +49,7 @@ class PatrolConfig:
     pause_range: tuple = (1.0, 3.0)  # seconds
     heading_noise: float = 0.15   # rad/s std of an OU disturbance of the turn rate
     lookahead: float = 0.7        # pure pursuit look-ahead distance, m
-    control_hz: float = 50.0
+    control_hz: float = 25.0
 
 
 @dataclass(frozen=True)

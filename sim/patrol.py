@@ -43,7 +43,7 @@ class Route:
         The window keeps the projection on the current leg: the two legs of a corridor loop
         are only 1.2 m apart, and a global nearest point could jump between them.
         """
-        candidates = s_hint + np.arange(-window / 4, window, 0.02)
+        candidates = s_hint + np.arange(-window / 4, window, 0.04)
         d = np.sum((self.point_at(candidates) - p) ** 2, axis=1)
         return float(candidates[int(np.argmin(d))])
 
