@@ -134,11 +134,11 @@ def layout_memory(n_nodes: int, edges: np.ndarray, seed: int = 0) -> dict[str, A
         local_shapes.append((cols, rows))
 
     # Shelf packing of the cluster regions, in cluster order, wrapping at a width
-    # chosen to make the whole roughly 4:3.
+    # chosen to make the whole roughly 3:2 (shelves leave gaps: aim a little wider).
     area = sum((c * CELL_W + 2 * _CLUSTER_PAD) * (r * CELL_H + 2 * _CLUSTER_PAD)
                for c, r in local_shapes)
     widest = max(c * CELL_W + 2 * _CLUSTER_PAD for c, _ in local_shapes)
-    max_width = max(widest, math.sqrt(area * 4.0 / 3.0))
+    max_width = max(widest, 1.15 * math.sqrt(area * 1.5))
     centers = np.zeros((n_nodes, 2))
     boxes = np.zeros((len(clusters), 4))
     x = y = shelf_h = width = 0.0
@@ -223,8 +223,11 @@ def draw_memory(gng_or_arrays: Any, path: str | os.PathLike,
     lay = layout_memory(z, edges) if z else {"centers": np.zeros((0, 2)), "clusters": [],
                                              "boxes": np.zeros((0, 4)), "size": (4.0, 2.0)}
     lay_w, lay_h = lay["size"]
-    legend_h = 0.5 + 0.25 * math.ceil(len(sources) / 4)  # room for title and legend (units)
-    fig_w, fig_h = max(lay_w, 4.0), lay_h + legend_h
+    # Header above the graph: a title line, then the legend (its title and rows).
+    fig_w = max(lay_w, 4.0)
+    ncol = max(1, min(len(sources), int(fig_w // 1.8)))
+    title_h, legend_h = 0.35, 0.3 + 0.22 * math.ceil(len(sources) / ncol)
+    fig_h = lay_h + title_h + legend_h
     fig = Figure(figsize=(fig_w * _INCH_PER_UNIT, fig_h * _INCH_PER_UNIT), dpi=_DPI)
     FigureCanvasAgg(fig)
     # The axes span the layout exactly: one data unit = _INCH_PER_UNIT inches.
@@ -263,15 +266,16 @@ def draw_memory(gng_or_arrays: Any, path: str | os.PathLike,
     handles = [Patch(facecolor="white", edgecolor=palette[name], linewidth=3.0,
                      label=f"{name}{' (own)' if name == own and own else ''}: {counts[j]}")
                for j, name in enumerate(sources)]
-    fig.legend(handles=handles, loc="upper right", ncol=min(len(sources), 4), fontsize=8,
-               frameon=False, title="frame = dominant source: nodes", title_fontsize=8)
+    fig.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.0, 1.0 - title_h / fig_h),
+               ncol=ncol, fontsize=8, frameon=False, alignment="left",
+               title="frame colour = dominant source: number of nodes", title_fontsize=8)
     if title is None:
         n_clusters = len(lay["clusters"])
         title = (f"memory: {z} node{'s' * (z != 1)}, "
                  f"{n_clusters} cluster{'s' * (n_clusters != 1)}")
         if own:
             title += f" (own source {own})"
-    fig.text(0.01, 1.0 - 0.12 / fig_h, title, fontsize=10, va="top", ha="left")
+    fig.text(0.01, 1.0 - 0.08 / fig_h, title, fontsize=10, va="top", ha="left")
 
     # Node frames in PNG pixels: layout units -> inches -> pixels (axes at the bottom).
     px = _INCH_PER_UNIT * _DPI

@@ -7,9 +7,14 @@ and a non-zero exit; never a traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
+
+# One BLAS thread per process: the GNG's matrix-vector products are small, and
+# multi-threaded OpenBLAS stalls badly when the sweep's processes share the cores.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 class UsageError(Exception):
@@ -87,8 +92,15 @@ def add_sim_options(p, frames_default=2500):
     p.add_argument("--multisample", action="store_true", help="multisampled rendering (slower)")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line naming the problem (and --help for more)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="robot-team", description=(
+    parser = OneLineParser(prog="robot-team", description=(
         "A team of simulated wheeled robots building and sharing Growing Neural Gas visual memories "
         "(Grech et al., Robot Teams: Sharing Visual Memories)."))
     sub = parser.add_subparsers(dest="command", required=True)

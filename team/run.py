@@ -92,14 +92,17 @@ def robot_summary(robot, team: Team, recorded: dict) -> dict:
 
 
 def run_team(config: TeamConfig, source, out: Path, figures: bool = True, progress: bool = True,
-             extra: dict | None = None) -> dict:
-    """Run the team on ``source`` and write everything into ``out``; returns the result."""
+             extra: dict | None = None, instrument: bool = False, log_messages: bool = False) -> dict:
+    """Run the team on ``source`` and write everything into ``out``; returns the result.
+
+    ``instrument`` adds per-robot counts of foreign nodes gained and lost per input;
+    ``log_messages`` writes every broadcast keyframe to ``messages.npz``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     stale = out / "result.json"
     if stale.exists():
         stale.unlink()  # a run being redone is incomplete until its new result is written
-    team = Team(config).run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
+    team = Team(config, instrument=instrument, log_messages=log_messages).run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
     recorded = source.recorded()
     robots = [robot_summary(r, team, recorded) for r in team.robots]
     sighted = [r for r in robots if not r["blind"]]
@@ -121,12 +124,30 @@ def run_team(config: TeamConfig, source, out: Path, figures: bool = True, progre
         "trace": team.trace,
         **(extra or {}),
     }
+    if instrument:
+        for summary, robot in zip(robots, team.robots):
+            summary["dynamics"] = dict(robot.stats)
+    if log_messages:
+        write_messages(out / "messages.npz", team.messages)
     for robot in team.robots:
         robot.memory.save(out / f"{robot.name}_memory.npz", own=robot.own)
     if figures:
         write_figures(team, result, out)
     write_json_atomic(out / "result.json", result)
     return result
+
+
+def write_messages(path: Path, messages) -> None:
+    """Every broadcast of a run as plain arrays: sender, round, image, provenance."""
+    from sim.dataset import write_npz
+
+    write_npz(path, {
+        "sender": np.array([m.sender for m in messages], dtype="U16"),
+        "round": np.array([m.round for m in messages], dtype=np.int64),
+        "image": np.array([m.vector() for m in messages], dtype=np.float32).reshape(len(messages), -1),
+        "provenance": np.array([m.provenance for m in messages], dtype=np.float64).reshape(len(messages), -1),
+        "sources": np.array(messages[0].sources if messages else [], dtype="U16"),
+    })
 
 
 def _pooled_agreement(robots) -> float | None:

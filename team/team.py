@@ -100,6 +100,10 @@ class Robot:
         self.choice_rng = choice_rng
         self.inbox = []
         self.received = 0
+        self.instrument = False
+        # With instrument on: how the foreign part of the memory moves, input by input.
+        self.stats = {"own_inputs": 0, "foreign_won_back": 0, "keyframe_inputs": 0, "own_taken_over": 0,
+                      "foreign_overwritten": 0}
         self._own_q = None
         if not blind:
             self._own_q = np.zeros(len(self.sources))
@@ -108,13 +112,39 @@ class Robot:
     def learn(self, frame) -> None:
         """Step 3 of Algorithm 2: own frame first, then the accepted keyframes."""
         if frame is not None:
-            self.memory.partial_fit(frame, provenance=self._own_q)
+            self._fit(frame, self.name, "own")  # all mass on the own source
         for msg in self.inbox:
             if msg.sources != self.sources:
                 raise ValueError(f"{self.name} got a keyframe over sources {msg.sources}, expected {self.sources}")
-            self.memory.partial_fit(msg.vector(), provenance=msg.provenance_vector())
+            self._fit(msg.vector(), msg.provenance_vector(), "keyframe")
         self.received += len(self.inbox)
         self.inbox = []
+
+    def _fit(self, x, q, kind: str) -> None:
+        if not self.instrument:
+            self.memory.partial_fit(x, provenance=q)
+            return
+        # What the input does to its winner: the winner's provenance moves by eps_b towards
+        # q (the GNG's rule), so its dominant source before and after says whether an own
+        # node was taken over by a keyframe, or a foreign node won back by an own frame.
+        mem = self.memory
+        winner = int(mem.predict(np.asarray(x, dtype=np.float32)[None, :])[0])
+        p_old = mem.provenance_[winner].astype(np.float64)
+        skipped = mem.n_skipped_
+        mem.partial_fit(x, provenance=q)
+        s = self.stats
+        s[f"{kind}_inputs"] += 1
+        if mem.n_skipped_ != skipped or self.blind:
+            return
+        own = self.sources.index(self.name)
+        q = self._own_q if isinstance(q, str) else np.asarray(q, dtype=np.float64)
+        p_new = p_old + mem.params.eps_b * (q - p_old)
+        was_own, is_own = int(np.argmax(p_old)) == own, int(np.argmax(p_new)) == own
+        if kind == "keyframe":
+            s["own_taken_over"] += was_own and not is_own
+            s["foreign_overwritten"] += not was_own
+        else:
+            s["foreign_won_back"] += (not was_own) and is_own
 
     def broadcast(self, round_: int) -> KeyframeMessage:
         """Step 4: the keyframe of a randomly chosen cluster, with its provenance."""
@@ -142,14 +172,19 @@ def share_percent(robots) -> float:
 class Team:
     """Robots, an in-process keyframe bus and a round clock."""
 
-    def __init__(self, config: TeamConfig):
+    def __init__(self, config: TeamConfig, instrument: bool = False, log_messages: bool = False):
+        """``instrument`` counts, input by input, foreign nodes gained from keyframes and
+        lost to own frames; ``log_messages`` keeps every broadcast. Neither changes learning."""
         config.validate()
         self.config = config
         params = GNGParams.from_dict(config.gng)
         streams = config.streams()
         self.robots = [Robot(rid, config.sources, params, *streams[rid], blind=(rid == BLIND_ID and config.blind))
                        for rid in config.members]
+        for robot in self.robots:
+            robot.instrument = instrument
         self.bus = KeyframeBus([r.name for r in self.robots])
+        self.messages = [] if log_messages else None
         self.round = 0
         self.trace = {"round": [], "team_share_percent": [],
                       "robots": {r.name: {"nodes": [], "share_percent": []} for r in self.robots}}
@@ -163,7 +198,10 @@ class Team:
             robot.learn(None if robot.blind else frames[robot.id])  # steps 1 and 3
         if (t + 1) % self.config.period == 0:              # step 4
             for robot in self.robots:
-                self.bus.broadcast(robot.broadcast(t))
+                msg = robot.broadcast(t)
+                self.bus.broadcast(msg)
+                if self.messages is not None:
+                    self.messages.append(msg)
         self.round += 1
         if self.round % self.config.trace_every == 0 or self.round == self.config.rounds:
             self._sample()
