@@ -210,6 +210,7 @@ class GrowingNeuralGas:
 
         self.n_inputs_ = 0
         self.n_skipped_ = 0
+        self._clusters_cache = None
         self._n_steps = 0  # learning steps (inputs not skipped): Algorithm 1 iterations
         self._prev_winner = -1  # slot of the previous input's winner, for frame skipping
 
@@ -541,9 +542,32 @@ class GrowingNeuralGas:
     def clusters(self) -> list[np.ndarray]:
         """The connected components of the graph: int64 arrays of node indices.
 
-        Each array is sorted; the list is ordered by smallest node index.
+        Each array is sorted; the list is ordered by smallest node index. Walked on the
+        slot adjacency directly and cached until the next input, since the team asks
+        for clusters and then a keyframe of one of them at every broadcast.
         """
-        return connected_components(self._n_live, self.edges_)
+        if self._clusters_cache is not None and self._clusters_cache[0] == self.n_inputs_:
+            return self._clusters_cache[1]
+        slots = self._slots().tolist()
+        index = {slot: i for i, slot in enumerate(slots)}
+        seen: set[int] = set()
+        components = []
+        for start in slots:  # ascending: components come out ordered by smallest index
+            if start in seen:
+                continue
+            seen.add(start)
+            stack, members = [start], []
+            while stack:
+                slot = stack.pop()
+                members.append(index[slot])
+                for other in self._adj[slot]:
+                    if other not in seen:
+                        seen.add(other)
+                        stack.append(other)
+            members.sort()
+            components.append(np.array(members, dtype=np.int64))
+        self._clusters_cache = (self.n_inputs_, components)
+        return components
 
     def keyframe(self, c: int) -> tuple[np.ndarray, np.ndarray]:
         """Keyframe of cluster ``c`` (an index into :meth:`clusters`).
@@ -562,6 +586,20 @@ class GrowingNeuralGas:
         prov = self._p[slots].mean(axis=0, dtype=np.float64)
         prov /= prov.sum()
         return vector.astype(np.float32), prov.astype(np.float32)
+
+    def winner(self, x: np.ndarray) -> tuple[int, np.ndarray]:
+        """The node the next ``partial_fit(x)`` would move most (s1), and its provenance.
+
+        The same search as partial_fit (one GEMV with the cached norms, ties to the lowest
+        slot), without learning: for tools that watch what each input does. Returns the
+        node index (as in ``weights_``) and a copy of its float32 provenance row.
+        """
+        (_, xv, _, _, _, w_all, dots, rank, half_sq, *_rest) = self._buffers
+        xv[...] = np.asarray(x, dtype=np.float32)
+        np.matmul(w_all, xv, dots)
+        np.subtract(half_sq, dots, rank)
+        slot = int(rank.argmin())
+        return int(np.searchsorted(self._slots(), slot)), self._p[slot].copy()
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Index of the nearest node (squared Euclidean distance) of each row of X.

@@ -19,7 +19,7 @@ import json
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -224,6 +224,7 @@ def cmd_sweep(args) -> int:
 class Scale:
     """How big a reproduction is: the paper's (reproduce) or a small one (demo)."""
     frames: int = 2500
+    dataset_seed: int = 0
     seeds: int = 5
     teams: tuple = PAPER_TEAMS
     periods: tuple = PAPER_PERIODS
@@ -264,7 +265,8 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     timings = {}
-    ds, timings["dataset"] = ensure_dataset(out / "dataset", scale.frames, progress=progress)
+    ds, timings["dataset"] = ensure_dataset(out / "dataset", scale.frames, seed=scale.dataset_seed,
+                                           progress=progress)
     rounds = scale.frames
 
     grid = grid_specs(scale.teams, scale.periods, scale.seeds, rounds, prefix="grid")
@@ -276,10 +278,11 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
     study = []
     for length in scale.study_lengths:
         for skip in (False, True):
-            study += grid_specs(scale.study_teams, scale.study_periods, scale.study_seeds, length,
-                                prefix=f"study_L{length}_{'skip' if skip else 'noskip'}",
-                                loop=length > rounds, frame_skip=skip, instrument=True,
-                                tags={"length": length, "skip": skip})
+            specs = grid_specs(scale.study_teams, scale.study_periods, scale.study_seeds, length,
+                               prefix=f"study_L{length}_{'skip' if skip else 'noskip'}",
+                               loop=length > rounds, frame_skip=skip, tags={"length": length, "skip": skip})
+            # The flows of foreign nodes are counted on seed 0 (counting doubles a run's cost).
+            study += [replace(s, instrument=s.seed == 0) for s in specs]
 
     stages = [("grid", grid), ("fine sweep", fine), ("blind and figures", showcase + blind_seeds), ("study", study)]
     results = {}

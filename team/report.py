@@ -136,7 +136,7 @@ def study_rows(results, study, rng) -> list[dict]:
             point, lo, hi = bootstrap_spearman_ci(periods, share, n_boot=BOOTSTRAP, rng=rng)
             row[measure] = {"rho": point, "lo": lo, "hi": hi, "verdict": verdict(point, lo, hi),
                             "by_period": dict(zip(periods.astype(int).tolist(), share.mean(axis=0).tolist()))}
-        taken = over = won = kf = own = 0
+        taken = over = won = kf = own = structural = 0
         per_teammate = []
         for spec in specs:
             for rob in results[spec.name]["robots"]:
@@ -147,11 +147,15 @@ def study_rows(results, study, rng) -> list[dict]:
                     kf += d["keyframe_inputs"]
                     won += d["foreign_won_back"]
                     own += d["own_inputs"]
+                    structural += d["foreign_net_structural"]
                 per_teammate.append(rob["not_own"] / max(1, n - 1))
         row["gain_per_keyframe"] = taken / kf if kf else float("nan")
         row["foreign_overwritten_per_keyframe"] = over / kf if kf else float("nan")
         row["loss_per_own_frame"] = won / own if own else float("nan")
-        row["keyframes_per_round"] = kf / (len(specs) * n * spec.rounds)
+        robot_rounds = len(specs) * n * specs[0].rounds
+        row["takeovers_per_1000_rounds"] = 1000 * taken / robot_rounds
+        row["won_back_per_1000_rounds"] = 1000 * won / robot_rounds
+        row["structural_per_1000_rounds"] = 1000 * structural / robot_rounds
         row["foreign_per_teammate"] = float(np.mean(per_teammate))
         rows.append(row)
     return rows
@@ -296,14 +300,15 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
         f"the {scale.frames}-frame recording **replay the recorded patrol in loops** (`--loop`: each robot drives its "
         f"route again), they do not record longer. Frame skipping is the paper's optional rule (skip an input whose "
         f"winner is the previous input's winner, within a squared distance of 1.0).\n")
-    add("| rounds | frame skip | team | share % by period (final) | rho final (CI) | verdict (final) | rho late (CI) | verdict (late) | keyframes taking over an own node | own frames winning back a foreign node |")
-    add("|---|---|---|---|---|---|---|---|---|---|")
+    add("| rounds | frame skip | team | share % by period (final) | rho final (CI) | verdict (final) | rho late (CI) | verdict (late) | keyframes taking over an own node | own frames winning back a foreign node | foreign nodes per 1000 rounds: + taken over, - won back, +/- born or died |")
+    add("|---|---|---|---|---|---|---|---|---|---|---|")
     for row in study_table:
         by = ", ".join(f"p{p} {v:.1f}" for p, v in row["final"]["by_period"].items())
         add(f"| {row['length']}{' (loop)' if row['loop'] else ''} | {'on' if row['skip'] else 'off'} | {row['team_size']} | {by} | "
             f"{row['final']['rho']:+.2f} ({row['final']['lo']:+.2f}, {row['final']['hi']:+.2f}) | {row['final']['verdict']} | "
             f"{row['late']['rho']:+.2f} ({row['late']['lo']:+.2f}, {row['late']['hi']:+.2f}) | {row['late']['verdict']} | "
-            f"{_fmt(100 * row['gain_per_keyframe'], 0)}% | {_fmt(100 * row['loss_per_own_frame'], 1)}% |")
+            f"{_fmt(100 * row['gain_per_keyframe'], 0)}% | {_fmt(100 * row['loss_per_own_frame'], 1)}% | "
+            f"+{row['takeovers_per_1000_rounds']:.1f}, -{row['won_back_per_1000_rounds']:.1f}, {row['structural_per_1000_rounds']:+.1f} |")
     holding = [f"{r['length']} rounds, skip {'on' if r['skip'] else 'off'}, team {r['team_size']}"
                for r in study_table if r["late"]["hi"] < 0]
     not_holding = [f"{r['length']} rounds, skip {'on' if r['skip'] else 'off'}, team {r['team_size']}"
@@ -320,6 +325,11 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
         f"and {_fmt(100 * np.mean(overwritten) if overwritten else float('nan'), 0)}% land on a node that is already foreign "
         f"(usually an earlier keyframe of the same teammate, which it refreshes); "
         f"{_fmt(100 * np.mean(losses) if losses else float('nan'), 1)}% of own frames win a foreign node back. "
+        "The last column splits the flow of foreign nodes per 1000 rounds of one robot: taken over by keyframes, "
+        "won back by own frames, and the structural rest (nodes inserted between foreign parents are born foreign; "
+        "isolated nodes die). A keyframe that lands on a foreign node adds its squared distance to that node's error, "
+        "and Algorithm 1 inserts new nodes next to the largest error: the rarer and the more changed a teammate's "
+        "keyframes are, the more new foreign nodes they breed. "
         f"The share % is the balance of the two flows: keyframes arrive at (n-1)/period per round and own frames at 1 "
         f"per round, so a shorter period should push the balance towards foreign nodes; but a foreign node is only "
         f"won back when an own frame's nearest node is that foreign node, which happens when the robot's view changes "

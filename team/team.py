@@ -103,7 +103,7 @@ class Robot:
         self.instrument = False
         # With instrument on: how the foreign part of the memory moves, input by input.
         self.stats = {"own_inputs": 0, "foreign_won_back": 0, "keyframe_inputs": 0, "own_taken_over": 0,
-                      "foreign_overwritten": 0}
+                      "foreign_overwritten": 0, "foreign_net_structural": 0}
         self._own_q = None
         if not blind:
             self._own_q = np.zeros(len(self.sources))
@@ -128,23 +128,29 @@ class Robot:
         # q (the GNG's rule), so its dominant source before and after says whether an own
         # node was taken over by a keyframe, or a foreign node won back by an own frame.
         mem = self.memory
-        winner = int(mem.predict(np.asarray(x, dtype=np.float32)[None, :])[0])
-        p_old = mem.provenance_[winner].astype(np.float64)
+        _, p_old = mem.winner(x)
+        p_old = p_old.astype(np.float64)
         skipped = mem.n_skipped_
+        foreign_before = self.share()[0]
         mem.partial_fit(x, provenance=q)
         s = self.stats
         s[f"{kind}_inputs"] += 1
         if mem.n_skipped_ != skipped or self.blind:
             return
+        delta = self.share()[0] - foreign_before
         own = self.sources.index(self.name)
         q = self._own_q if isinstance(q, str) else np.asarray(q, dtype=np.float64)
         p_new = p_old + mem.params.eps_b * (q - p_old)
         was_own, is_own = int(np.argmax(p_old)) == own, int(np.argmax(p_new)) == own
+        by_winner = int(was_own and not is_own) - int((not was_own) and is_own)
         if kind == "keyframe":
             s["own_taken_over"] += was_own and not is_own
             s["foreign_overwritten"] += not was_own
         else:
             s["foreign_won_back"] += (not was_own) and is_own
+        # The rest of the change in foreign nodes is structural: nodes inserted between
+        # foreign parents are born foreign, isolated nodes die (Algorithm 1).
+        s["foreign_net_structural"] += delta - by_winner
 
     def broadcast(self, round_: int) -> KeyframeMessage:
         """Step 4: the keyframe of a randomly chosen cluster, with its provenance."""

@@ -1,0 +1,100 @@
+"""Section 4 from one command: sweep (resumable), reproduce's outputs, bad input."""
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, run_cli
+from team.experiments import ROBOT_COLUMNS, Scale, reproduce
+
+
+def _sweep(dataset, out, *extra):
+    return run_cli("sweep", dataset.path, "--out", out, "--teams", "2,3", "--periods", "5,25",
+                   "--seeds", 2, "--rounds", 200, "--jobs", 2, "--quiet", *extra)
+
+
+def test_sweep_writes_one_row_per_robot_per_run(small_dataset, tmp_path):
+    res = _sweep(small_dataset, tmp_path)
+    assert res.returncode == 0, res.stderr
+    with open(tmp_path / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == ROBOT_COLUMNS
+    assert len(rows) == 2 * 2 * (2 + 3)  # periods x seeds x robots
+    for row in rows:
+        assert 0 <= int(row["not_own"]) <= int(row["nodes"]) <= 50
+        assert float(row["share_percent"]) == pytest.approx(100 * int(row["not_own"]) / int(row["nodes"]), abs=1e-3)
+    with open(tmp_path / "teams.csv") as f:
+        teams = list(csv.DictReader(f))
+    assert len(teams) == 8
+    for t in teams:
+        mine = [float(r["share_percent"]) for r in rows
+                if (r["seed"], r["team_size"], r["period"]) == (t["seed"], t["team_size"], t["period"])]
+        assert float(t["team_share_percent"]) == pytest.approx(np.mean(mine), abs=1e-3)
+
+
+def test_interrupted_sweep_resumes_without_redoing_runs(small_dataset, tmp_path):
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert _sweep(small_dataset, whole).returncode == 0
+    proc = subprocess.Popen([sys.executable, "-m", "team", "sweep", str(small_dataset.path), "--out", str(cut),
+                             "--teams", "2,3", "--periods", "5,25", "--seeds", "2", "--rounds", "200",
+                             "--jobs", "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(cut.glob("runs/*/result.json"))) < 3:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=60)
+    done = {p.parent.name: p.stat().st_mtime_ns for p in cut.glob("runs/*/result.json")}
+    assert 3 <= len(done) < 8, "the sweep was not interrupted part-way"
+    # A half-written result does not count as done.
+    half = sorted(done)[0]
+    (cut / "runs" / half / "result.json").write_text('{"format": "robot-team-result", "format_')
+    res = _sweep(small_dataset, cut)
+    assert res.returncode == 0, res.stderr
+    for name, mtime in done.items():
+        if name != half:
+            assert (cut / "runs" / name / "result.json").stat().st_mtime_ns == mtime, f"{name} was redone"
+    assert json.loads((cut / "runs" / half / "result.json").read_text())["format"] == "robot-team-result"
+    assert (cut / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
+    assert (cut / "teams.csv").read_bytes() == (whole / "teams.csv").read_bytes()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--teams", "2,7"], "unknown team size 7"),
+    (["--periods", ""], "empty"),
+    (["--periods", "5,0"], "period 0"),
+    (["--rounds", "5000"], "too short"),
+])
+def test_bad_sweep_input_gets_one_line(small_dataset, tmp_path, args, words):
+    res = run_cli("sweep", small_dataset.path, "--out", tmp_path / "s", "--quiet", *args)
+    assert res.returncode != 0
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], res.stderr
+
+
+def test_reproduce_writes_figures_fits_and_report(small_dataset, tmp_path):
+    import shutil
+
+    shutil.copytree(small_dataset.path, tmp_path / "dataset")  # reused, not re-recorded
+    scale = Scale(frames=200, dataset_seed=3, seeds=2, teams=(2, 3), periods=(5, 10, 15, 20, 25), fine_periods=(2, 4, 6, 8, 10, 12),
+                  study_teams=(3,), study_periods=(5, 25), study_seeds=2, study_lengths=(200, 400))
+    reproduce(tmp_path, scale, jobs=2, progress=False)
+    for name in ("figure5.png", "figure5_late.png", "fine_sweep.png", "figure4_sharing.png", "memory_robot3.png",
+                 "memory_blind_robot.png", "report.md", "results.csv", "fine_sweep_results.csv", "timings.json"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    fits = json.loads((tmp_path / "fits.json").read_text())
+    assert {"fine_sweep", "team_2", "team_3"} <= set(fits)
+    for curve_set in ("fine_sweep", "team_2", "team_3"):
+        for model in ("poly3", "log", "power", "exp", "linear"):
+            assert "params" in fits[curve_set][model] and "r2" in fits[curve_set][model]
+        assert sorted(fits[curve_set]["ranking"]) == sorted(["poly3", "log", "power", "exp", "linear"])
+    report = (tmp_path / "report.md").read_text()
+    for words in ("Spearman", "bootstrap", "log R^2", "blind robot", "Where we differ", "replay the recorded patrol"):
+        assert words in report
+    timings = json.loads((tmp_path / "timings.json").read_text())
+    assert set(timings) >= {"dataset", "grid", "fine sweep", "study"} and timings["dataset"] == 0.0
