@@ -235,9 +235,9 @@ class Scale:
     study_lengths: tuple = (2500, 5000, 10000)
 
 
-DEMO_SCALE = Scale(frames=800, seeds=2, teams=PAPER_TEAMS, periods=(5, 15, 35, 55),
-                   fine_periods=tuple(range(2, 41, 6)), study_teams=(3,), study_periods=(5, 55), study_seeds=1,
-                   study_lengths=(800, 3200))
+DEMO_SCALE = Scale(frames=1200, seeds=2, teams=PAPER_TEAMS, periods=PAPER_PERIODS,
+                   fine_periods=tuple(range(2, 41, 4)), study_teams=(3, 5), study_periods=(5, 25, 55), study_seeds=2,
+                   study_lengths=(1200, 4800))
 
 
 def ensure_dataset(path: Path, frames: int, seed: int = 0, progress: bool = True):
@@ -303,7 +303,7 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
 def _write_timings(out: Path, timings: dict) -> None:
     from team.run import write_json_atomic
 
-    write_json_atomic(out / "timings.json", {k: round(v, 2) for k, v in timings.items()})
+    write_json_atomic(out / "timings.json", {k: round(v, 2) for k, v in timings.items()}, sort_keys=False)
 
 
 def cmd_reproduce(args) -> int:

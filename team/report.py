@@ -140,6 +140,9 @@ def study_rows(results, study, rng) -> list[dict]:
         per_teammate = []
         for spec in specs:
             for rob in results[spec.name]["robots"]:
+                per_teammate.append(rob["not_own"] / max(1, n - 1))
+                if not spec.instrument:
+                    continue
                 d = rob.get("dynamics")
                 if d and not rob["blind"]:
                     taken += d["own_taken_over"]
@@ -148,17 +151,67 @@ def study_rows(results, study, rng) -> list[dict]:
                     won += d["foreign_won_back"]
                     own += d["own_inputs"]
                     structural += d["foreign_net_structural"]
-                per_teammate.append(rob["not_own"] / max(1, n - 1))
         row["gain_per_keyframe"] = taken / kf if kf else float("nan")
         row["foreign_overwritten_per_keyframe"] = over / kf if kf else float("nan")
         row["loss_per_own_frame"] = won / own if own else float("nan")
-        robot_rounds = len(specs) * n * specs[0].rounds
+        row["flows_by_period"] = {}
+        for spec in specs:
+            if not spec.instrument:
+                continue
+            res = results[spec.name]
+            ds_ = [r["dynamics"] for r in res["robots"] if r.get("dynamics") and not r["blind"]]
+            scale_ = 1000.0 / (len(ds_) * spec.rounds)
+            row["flows_by_period"][spec.period] = {
+                "taken_over": scale_ * sum(d["own_taken_over"] for d in ds_),
+                "won_back": scale_ * sum(d["foreign_won_back"] for d in ds_),
+                "echo": scale_ * sum(d.get("foreign_won_back_by_echo", 0) for d in ds_),
+                "structural": scale_ * sum(d["foreign_net_structural"] for d in ds_),
+                "keyframes": scale_ * sum(d["keyframe_inputs"] for d in ds_),
+                "share": res["team_share_percent_late"]}
+        instrumented = [s_ for s_ in specs if s_.instrument] or specs
+        robot_rounds = len(instrumented) * n * specs[0].rounds
         row["takeovers_per_1000_rounds"] = 1000 * taken / robot_rounds
         row["won_back_per_1000_rounds"] = 1000 * won / robot_rounds
         row["structural_per_1000_rounds"] = 1000 * structural / robot_rounds
         row["foreign_per_teammate"] = float(np.mean(per_teammate))
         rows.append(row)
     return rows
+
+
+def _mechanism(study_table) -> str:
+    """The explanation of section 5, with the numbers of the flows table."""
+    rows = [r for r in study_table if not r["skip"] and r["flows_by_period"]]
+    if not rows:
+        return ""
+    n = max(r["team_size"] for r in rows)
+    by_len = {r["length"]: r["flows_by_period"] for r in rows if r["team_size"] == n}
+    short, long_ = min(by_len), max(by_len)
+    f0, f1 = by_len[short], by_len[long_]
+    p_lo, p_hi = min(f0), max(f0)
+    def net(f):
+        return f["taken_over"] - f["won_back"] - f["echo"] + f["structural"]
+
+    text = (f"In a team of {n}, keyframes arrive {f0[p_lo]['keyframes']:.0f} times per 1000 rounds at period {p_lo} "
+            f"and {f0[p_hi]['keyframes']:.0f} times at period {p_hi}, and take over {f0[p_lo]['taken_over']:.1f} "
+            f"against {f0[p_hi]['taken_over']:.1f} own nodes: takeovers grow with the sharing rate, but much more slowly "
+            f"than it, because most keyframes land on foreign nodes already there. Two flows work against the rate. "
+            f"Echoes: with frequent sharing, teammates relay this robot's own keyframes back, provenance and all, and "
+            f"turn {f0[p_lo]['echo']:.1f} (period {p_lo}) against {f0[p_hi]['echo']:.1f} (period {p_hi}) foreign nodes "
+            f"back into own ones. Births: a rarely refreshed foreign node has drifted far from its teammate's newer "
+            f"keyframe, the keyframe adds that large squared distance to the node's error, and Algorithm 1 inserts the "
+            f"next node beside the largest error, born foreign from foreign parents ({f0[p_hi]['structural']:+.1f} at "
+            f"period {p_hi} against {f0[p_lo]['structural']:+.1f} at period {p_lo}, births minus deaths). Over the first "
+            f"{short} rounds the net gain of foreign nodes is {net(f0[p_lo]):+.1f} per 1000 rounds at period {p_lo} and "
+            f"{net(f0[p_hi]):+.1f} at period {p_hi}, and the late share {f0[p_lo]['share']:.1f}% against "
+            f"{f0[p_hi]['share']:.1f}%. ")
+    if long_ != short:
+        text += (f"Over {long_} rounds: net {net(f1[p_lo]):+.1f} at period {p_lo} against {net(f1[p_hi]):+.1f} at "
+                 f"period {p_hi} (births {f1[p_lo]['structural']:+.1f} and {f1[p_hi]['structural']:+.1f}, echoes "
+                 f"{f1[p_lo]['echo']:.1f} and {f1[p_hi]['echo']:.1f}), and the late share {f1[p_lo]['share']:.1f}% "
+                 f"against {f1[p_hi]['share']:.1f}%. A memory starts from two noise nodes and fills in the first few "
+                 f"hundred rounds; the share at {short} rounds still carries that transient, and the longer runs show "
+                 f"where the balance of these flows settles for each period. ")
+    return text
 
 
 def fill_round(result) -> int | None:
@@ -284,7 +337,7 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
     for name_, f in fits.items():
         paper = "poly3 > log > power > exp > linear" if name_ == "fine_sweep" else f"> {PAPER_LOG_R2[int(name_.split('_')[1])]}"
         add(f"| {name_} | " + " | ".join(_fmt(f[m]['r2'], 2) for m in PAPER_RANKING) + f" | {' > '.join(rank_fits(f))} | {paper} |")
-    add("\nR^2 is 1 - SS_res/SS_tot on the original scale for every model. " + FIT_METHOD_NOTE)
+    add("\n" + FIT_METHOD_NOTE)
     add("\nA polynomial of order 3 always fits at least as well as a line (it contains it), and with 6 periods it has "
         "only 2 residual degrees of freedom, so 'poly3 best' says little on the grid; the fine sweep's 20 points are the "
         "fairer test. When share % does not change with period, every model's R^2 is small: a good fit needs a trend.\n")
@@ -309,6 +362,19 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
             f"{row['late']['rho']:+.2f} ({row['late']['lo']:+.2f}, {row['late']['hi']:+.2f}) | {row['late']['verdict']} | "
             f"{_fmt(100 * row['gain_per_keyframe'], 0)}% | {_fmt(100 * row['loss_per_own_frame'], 1)}% | "
             f"+{row['takeovers_per_1000_rounds']:.1f}, -{row['won_back_per_1000_rounds']:.1f}, {row['structural_per_1000_rounds']:+.1f} |")
+    add("\nThe flows of foreign nodes by period (seed 0, no frame skipping), per 1000 rounds of one robot: keyframes "
+        "received, own nodes taken over by them, foreign nodes won back by own frames, foreign nodes won back by "
+        "echoes (a teammate relaying this robot's own keyframe, provenance and all), and the structural rest "
+        "(born foreign by insertion minus died isolated); they add up to the change in foreign nodes. Last, the "
+        "late-window share %:\n")
+    add("| rounds | team | period | keyframes | taken over | won back | echoes | born - died | share % (late) |")
+    add("|---|---|---|---|---|---|---|---|---|")
+    for row in study_table:
+        if row["skip"]:
+            continue
+        for period, f in sorted(row["flows_by_period"].items()):
+            add(f"| {row['length']} | {row['team_size']} | {period} | {f['keyframes']:.0f} | {f['taken_over']:.1f} | "
+                f"{f['won_back']:.1f} | {f['echo']:.1f} | {f['structural']:+.1f} | {f['share']:.1f} |")
     holding = [f"{r['length']} rounds, skip {'on' if r['skip'] else 'off'}, team {r['team_size']}"
                for r in study_table if r["late"]["hi"] < 0]
     not_holding = [f"{r['length']} rounds, skip {'on' if r['skip'] else 'off'}, team {r['team_size']}"
@@ -324,21 +390,11 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
         f"{_fmt(100 * min(gains) if gains else float('nan'), 0)}-{_fmt(100 * max(gains) if gains else float('nan'), 0)}% over the settings above) "
         f"and {_fmt(100 * np.mean(overwritten) if overwritten else float('nan'), 0)}% land on a node that is already foreign "
         f"(usually an earlier keyframe of the same teammate, which it refreshes); "
-        f"{_fmt(100 * np.mean(losses) if losses else float('nan'), 1)}% of own frames win a foreign node back. "
-        "The last column splits the flow of foreign nodes per 1000 rounds of one robot: taken over by keyframes, "
-        "won back by own frames, and the structural rest (nodes inserted between foreign parents are born foreign; "
-        "isolated nodes die). A keyframe that lands on a foreign node adds its squared distance to that node's error, "
-        "and Algorithm 1 inserts new nodes next to the largest error: the rarer and the more changed a teammate's "
-        "keyframes are, the more new foreign nodes they breed. "
-        f"The share % is the balance of the two flows: keyframes arrive at (n-1)/period per round and own frames at 1 "
-        f"per round, so a shorter period should push the balance towards foreign nodes; but a foreign node is only "
-        f"won back when an own frame's nearest node is that foreign node, which happens when the robot's view changes "
-        f"towards it, so it lingers for a time set by the patrol, not by the period. "
-        f"The memories fill to 50 nodes by round {int(np.median(full_at)) if full_at else 'n/a'} (median over the grid runs) "
-        f"and then hold each teammate's recent keyframes as a few nodes each "
-        f"({', '.join(_fmt(r['foreign_per_teammate'], 1) for r in study_table[:4])} foreign nodes per teammate in the first settings above). "
-        f"A single snapshot at the last round is a draw from this fluctuating balance (see "
-        f"[share_over_rounds_n5_p15.png](share_over_rounds_n5_p15.png)); the late-window mean averages the fluctuation.\n")
+        f"{_fmt(100 * np.mean(losses) if losses else float('nan'), 1)}% of own frames win a foreign node back. ")
+    add(_mechanism(study_table))
+    add(f"The memories fill to 50 nodes by round {int(np.median(full_at)) if full_at else 'n/a'} (median over the grid runs). "
+        "A single snapshot at the last round is a draw from a fluctuating balance (see "
+        "[share_over_rounds_n5_p15.png](share_over_rounds_n5_p15.png)); the late-window mean averages the fluctuation.\n")
 
     add("## 6. The blind robot (paper Figure 3)\n")
     add("![blind robot's memory](memory_blind_robot.png)\n")

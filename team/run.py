@@ -28,10 +28,10 @@ RESULT_FORMAT_VERSION = 1
 APPEARANCE_STRIDE = 5  # reference frames for appearance labels: every 5th (0.5 s apart)
 
 
-def write_json_atomic(path: Path, obj) -> None:
+def write_json_atomic(path: Path, obj, sort_keys: bool = True) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n")
+    tmp.write_text(json.dumps(obj, indent=1, sort_keys=sort_keys) + "\n")
     os.replace(tmp, path)
 
 

@@ -103,7 +103,7 @@ class Robot:
         self.instrument = False
         # With instrument on: how the foreign part of the memory moves, input by input.
         self.stats = {"own_inputs": 0, "foreign_won_back": 0, "keyframe_inputs": 0, "own_taken_over": 0,
-                      "foreign_overwritten": 0, "foreign_net_structural": 0}
+                      "foreign_overwritten": 0, "foreign_won_back_by_echo": 0, "foreign_net_structural": 0}
         self._own_q = None
         if not blind:
             self._own_q = np.zeros(len(self.sources))
@@ -146,6 +146,9 @@ class Robot:
         if kind == "keyframe":
             s["own_taken_over"] += was_own and not is_own
             s["foreign_overwritten"] += not was_own
+            # An echo: a teammate relays what it learned from this robot, provenance and
+            # all, and the keyframe turns a foreign node back into an own one.
+            s["foreign_won_back_by_echo"] += (not was_own) and is_own
         else:
             s["foreign_won_back"] += (not was_own) and is_own
         # The rest of the change in foreign nodes is structural: nodes inserted between

@@ -125,3 +125,13 @@ def test_interrupted_dataset_is_never_taken_for_complete(tmp_path, sig):
         assert not list(tmp_path.glob(".ds.partial-*"))
     res = run_cli("verify", out)
     assert res.returncode != 0 and "no dataset" in res.stderr
+
+
+def test_a_robots_stream_does_not_depend_on_which_others_are_filmed(tmp_path, small_dataset):
+    from sim.config import SimConfig
+    from sim.dataset import record
+
+    record(SimConfig(seed=3, frames=50, robots=(4,)), tmp_path / "one", previews=False, progress=False)
+    with np.load(tmp_path / "one" / "robot4.npz") as z:
+        np.testing.assert_array_equal(z["frames"], small_dataset.load(4)["frames"][:50])
+        np.testing.assert_array_equal(z["poses"], small_dataset.load(4)["poses"][:50])

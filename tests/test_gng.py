@@ -609,3 +609,21 @@ def test_load_rejects_files_that_are_not_memory_files(tmp_path):
         GrowingNeuralGas.load(tmp_path / "frames.npz")
     with pytest.raises(FileNotFoundError):
         GrowingNeuralGas.load(tmp_path / "absent.npz")
+
+
+def test_winner_is_the_node_partial_fit_moves_and_clusters_are_cached_until_the_next_input():
+    rng = np.random.default_rng(np.random.SeedSequence(77))
+    gng = GrowingNeuralGas(dim=16, sources=["a", "noise"], params=GNGParams(), random_state=1)
+    for _ in range(300):
+        x = rng.random(16).astype(np.float32)
+        node, prov = gng.winner(x)
+        assert node == gng.predict(x[None])[0]
+        np.testing.assert_array_equal(prov, gng.provenance_[node])
+        before = gng.weights_[node].copy()
+        clusters = gng.clusters()
+        assert gng.clusters() is clusters  # no input since: the same walk
+        gng.partial_fit(x, provenance="a")
+        if gng.n_nodes_ == 50:  # no node removed or inserted before it: its index is stable
+            assert np.linalg.norm(gng.weights_[node] - x) < np.linalg.norm(before - x) or np.allclose(before, x)
+    components = gng.clusters()
+    assert sorted(np.concatenate(components).tolist()) == list(range(gng.n_nodes_))

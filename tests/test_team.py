@@ -164,3 +164,18 @@ def test_learn_refuses_a_dataset_that_fails_its_manifest_check(small_dataset, tm
     assert res.returncode != 0
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "checksum" in lines[0]
+
+
+def test_instrumented_run_learns_the_same_and_its_flows_add_up(small_dataset):
+    config = TeamConfig(team=(1, 2, 3), period=3, rounds=200, seed=2)
+    plain = Team(config).run(DatasetSource(small_dataset, config.team, 200), progress=False)
+    watched = Team(config, instrument=True).run(DatasetSource(small_dataset, config.team, 200), progress=False)
+    for a, b in zip(plain.robots, watched.robots):
+        np.testing.assert_array_equal(a.memory.weights_, b.memory.weights_)
+        np.testing.assert_array_equal(a.memory.provenance_, b.memory.provenance_)
+        s = b.stats
+        assert s["own_inputs"] == 200 and s["keyframe_inputs"] == b.received
+        # Every change in foreign nodes is accounted for: the start's two noise nodes,
+        # takeovers, win-backs (own frames and echoes) and births minus deaths.
+        net = s["own_taken_over"] - s["foreign_won_back"] - s["foreign_won_back_by_echo"] + s["foreign_net_structural"]
+        assert 2 + net == b.share()[0]
