@@ -78,19 +78,25 @@ def figure4(run_dir: Path, path: Path) -> str:
         sender, rnd, image, prov = z["sender"], z["round"], z["image"], z["provenance"]
         sources = [str(s) for s in z["sources"]]
     dominant = np.array([sources[k] for k in np.argmax(prov, axis=1)])
-    # A relay: robot3 broadcasting a keyframe whose dominant source is robot1, late in the run.
-    candidates = np.flatnonzero((sender == "robot3") & (dominant == "robot1") & (rnd >= rnd.max() * 0.3))
-    if not len(candidates):
-        return "no keyframe of robot 1 was relayed by robot 3 in this run"
-    relay = candidates[0]
-    originals = np.flatnonzero((sender == "robot1") & (rnd < rnd[relay]))
+    # A relay: a keyframe whose dominant source is not its sender. Prefer robot 3 relaying
+    # robot 1 (the paper's Figure 4 has robots 1 and 2 sharing with robot 3), late in the run.
+    relays = np.flatnonzero((dominant != sender) & (dominant != "noise"))
+    preferred = [k for k in relays if sender[k] == "robot3" and dominant[k] == "robot1" and rnd[k] >= rnd.max() * 0.3]
+    if not len(relays):
+        return "no keyframe was relayed in this run (it is too short for a teammate's keyframe to win a cluster)"
+    relay = preferred[0] if preferred else relays[0]
+    origin, relayer = str(dominant[relay]), str(sender[relay])
+    originals = np.flatnonzero((sender == origin) & (rnd < rnd[relay]))
+    if not len(originals):
+        originals = np.flatnonzero(sender == origin)
     orig = originals[np.argmin(np.sum((image[originals] - image[relay]) ** 2, axis=1))]
-    later = np.flatnonzero((sender != "robot1") & (sender != "robot3") & (dominant == "robot1") & (rnd > rnd[relay]))
-    rows = [(f"robot1 r{rnd[orig]}", image[orig], dict(zip(sources, prov[orig]))),
-            (f"robot3 r{rnd[relay]}", image[relay], dict(zip(sources, prov[relay])))]
-    text = [f"robot 1's keyframe of round {rnd[orig]} (robot1 {prov[orig][0]:.2f})",
-            f"relayed by robot 3 in round {rnd[relay]}: RMS difference {np.sqrt(np.mean((image[relay] - image[orig]) ** 2)):.3f}, "
-            f"provenance robot1 {prov[relay][sources.index('robot1')]:.2f}, robot3 {prov[relay][sources.index('robot3')]:.2f}"]
+    o, r_ = sources.index(origin), sources.index(relayer)
+    rows = [(f"{origin} r{rnd[orig]}", image[orig], dict(zip(sources, prov[orig]))),
+            (f"{relayer} r{rnd[relay]}", image[relay], dict(zip(sources, prov[relay])))]
+    text = [f"{origin}'s keyframe of round {rnd[orig]} ({origin} {prov[orig][o]:.2f})",
+            f"relayed by {relayer} in round {rnd[relay]}: RMS difference {np.sqrt(np.mean((image[relay] - image[orig]) ** 2)):.3f}, "
+            f"provenance {origin} {prov[relay][o]:.2f}, {relayer} {prov[relay][r_]:.2f}"]
+    later = np.flatnonzero((sender != origin) & (sender != relayer) & (dominant == origin) & (rnd > rnd[relay]))
     if len(later):
         nxt = later[np.argmin(np.sum((image[later] - image[relay]) ** 2, axis=1))]
         rows.append((f"{sender[nxt]} r{rnd[nxt]}", image[nxt], dict(zip(sources, prov[nxt]))))
@@ -332,12 +338,15 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
     add(f"Fine sweep (team of 3, periods {scale.fine_periods[0]}-{scale.fine_periods[-1]} step "
         f"{scale.fine_periods[1] - scale.fine_periods[0]}, mean of {scale.seeds} seeds): Spearman rho "
         f"{fine_trend['rho']:+.2f} ({fine_trend['lo']:+.2f}, {fine_trend['hi']:+.2f}): {fine_trend['verdict']}.\n")
-    add("| curve set | " + " | ".join(PAPER_RANKING) + " | our ranking | log R^2, paper |")
-    add("|---|" + "---|" * (len(PAPER_RANKING) + 2))
+    add("| curve set | " + " | ".join(f"{m} R^2" for m in PAPER_RANKING) + " | our ranking | log slope b | log R^2, paper |")
+    add("|---|" + "---|" * (len(PAPER_RANKING) + 3))
     for name_, f in fits.items():
         paper = "poly3 > log > power > exp > linear" if name_ == "fine_sweep" else f"> {PAPER_LOG_R2[int(name_.split('_')[1])]}"
-        add(f"| {name_} | " + " | ".join(_fmt(f[m]['r2'], 2) for m in PAPER_RANKING) + f" | {' > '.join(rank_fits(f))} | {paper} |")
+        add(f"| {name_} | " + " | ".join(_fmt(f[m]['r2'], 2) for m in PAPER_RANKING) + f" | {' > '.join(rank_fits(f))} | "
+            f"{f['log']['params']['b']:+.2f} | {paper} |")
     add("\n" + FIT_METHOD_NOTE)
+    add("\nThe log slope b (y = a + b ln x) gives the direction: the paper's curves fall (b < 0); an R^2 alone does "
+        "not say whether a curve falls or rises.")
     add("\nA polynomial of order 3 always fits at least as well as a line (it contains it), and with 6 periods it has "
         "only 2 residual degrees of freedom, so 'poly3 best' says little on the grid; the fine sweep's 20 points are the "
         "fairer test. When share % does not change with period, every model's R^2 is small: a good fit needs a trend.\n")
@@ -353,15 +362,14 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
         f"the {scale.frames}-frame recording **replay the recorded patrol in loops** (`--loop`: each robot drives its "
         f"route again), they do not record longer. Frame skipping is the paper's optional rule (skip an input whose "
         f"winner is the previous input's winner, within a squared distance of 1.0).\n")
-    add("| rounds | frame skip | team | share % by period (final) | rho final (CI) | verdict (final) | rho late (CI) | verdict (late) | keyframes taking over an own node | own frames winning back a foreign node | foreign nodes per 1000 rounds: + taken over, - won back, +/- born or died |")
-    add("|---|---|---|---|---|---|---|---|---|---|---|")
+    add("| rounds | frame skip | team | share % by period (final) | rho final (CI) | verdict (final) | rho late (CI) | verdict (late) | keyframes taking over an own node | own frames winning back a foreign node |")
+    add("|---|---|---|---|---|---|---|---|---|---|")
     for row in study_table:
         by = ", ".join(f"p{p} {v:.1f}" for p, v in row["final"]["by_period"].items())
         add(f"| {row['length']}{' (loop)' if row['loop'] else ''} | {'on' if row['skip'] else 'off'} | {row['team_size']} | {by} | "
             f"{row['final']['rho']:+.2f} ({row['final']['lo']:+.2f}, {row['final']['hi']:+.2f}) | {row['final']['verdict']} | "
             f"{row['late']['rho']:+.2f} ({row['late']['lo']:+.2f}, {row['late']['hi']:+.2f}) | {row['late']['verdict']} | "
-            f"{_fmt(100 * row['gain_per_keyframe'], 0)}% | {_fmt(100 * row['loss_per_own_frame'], 1)}% | "
-            f"+{row['takeovers_per_1000_rounds']:.1f}, -{row['won_back_per_1000_rounds']:.1f}, {row['structural_per_1000_rounds']:+.1f} |")
+            f"{_fmt(100 * row['gain_per_keyframe'], 0)}% | {_fmt(100 * row['loss_per_own_frame'], 1)}% |")
     add("\nThe flows of foreign nodes by period (seed 0, no frame skipping), per 1000 rounds of one robot: keyframes "
         "received, own nodes taken over by them, foreign nodes won back by own frames, foreign nodes won back by "
         "echoes (a teammate relaying this robot's own keyframe, provenance and all), and the structural rest "
