@@ -77,11 +77,15 @@ def sha256_array(a: np.ndarray) -> str:
 
 
 def versions() -> dict:
-    import dm_control
+    from importlib.metadata import PackageNotFoundError, version
+
     import mujoco
 
-    return {"mujoco": mujoco.__version__, "numpy": np.__version__, "opencv": cv2.__version__,
-            "dm_control": getattr(dm_control, "__version__", "unknown")}
+    try:
+        dm_control = version("dm-control")
+    except PackageNotFoundError:
+        dm_control = "unknown"
+    return {"mujoco": mujoco.__version__, "numpy": np.__version__, "opencv": cv2.__version__, "dm_control": dm_control}
 
 
 # ------------------------------------------------------------------ recording

@@ -2,22 +2,11 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
 
-
-def _ints(name):
-    def parse(text):
-        try:
-            values = [int(v) for v in text.split(",") if v.strip()]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a comma-separated list of whole numbers, got {text!r}") from None
-        if not values:
-            raise argparse.ArgumentTypeError(f"{name} is empty: give at least one value")
-        return values
-    return parse
+from team.cli import _int_list as _ints
 
 
 def _gng_params(args) -> dict:

@@ -328,7 +328,7 @@ def cmd_demo(args) -> int:
 
 
 def add_commands(sub) -> None:
-    from team.commands import _ints
+    from team.cli import _int_list as _ints
 
     p = sub.add_parser("sweep", help="every team size x period x seed on a dataset (resumable)")
     p.add_argument("dataset")

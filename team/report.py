@@ -6,7 +6,6 @@ tuned and no number is written by hand except the paper's own, quoted for compar
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -14,7 +13,7 @@ import numpy as np
 
 from team.experiments import PAPER_LOG_R2, PAPER_RANKING, curves
 from team.fits import FIT_METHOD_NOTE, fit_curves, rank_fits
-from team.plots import plot_fits, plot_series, plot_share_vs_period
+from team.plots import plot_fits, plot_share_vs_period
 from team.run import write_json_atomic
 from team.stats import bootstrap_spearman_ci, mean_ci, spearman
 

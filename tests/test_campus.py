@@ -1,7 +1,6 @@
 """The campus world, the patrols and the cameras (issue: headless campus)."""
 
 import numpy as np
-import pytest
 
 from sim.config import ROBOT_AREAS, SimConfig
 from sim.textures import check_textures, render_textures

@@ -90,7 +90,7 @@ def test_provenance_agrees_with_appearance_for_most_nodes(dataset_2500, tmp_path
 
 def test_same_seed_same_result_and_memories(small_dataset, tmp_path):
     a = _run(small_dataset, tmp_path / "a", team=(1, 2, 3), period=5, rounds=200, blind=True, seed=4)
-    b = _run(small_dataset, tmp_path / "b", team=(1, 2, 3), period=5, rounds=200, blind=True, seed=4)
+    _run(small_dataset, tmp_path / "b", team=(1, 2, 3), period=5, rounds=200, blind=True, seed=4)
     assert (tmp_path / "a" / "result.json").read_bytes() == (tmp_path / "b" / "result.json").read_bytes()
     for name in ("robot1", "robot2", "robot3", f"robot{BLIND_ID}"):
         assert (tmp_path / "a" / f"{name}_memory.npz").read_bytes() == (tmp_path / "b" / f"{name}_memory.npz").read_bytes()
