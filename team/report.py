@@ -397,7 +397,7 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
         f"{_fmt(100 * min(gains) if gains else float('nan'), 0)}-{_fmt(100 * max(gains) if gains else float('nan'), 0)}% over the settings above) "
         f"and {_fmt(100 * np.mean(overwritten) if overwritten else float('nan'), 0)}% land on a node that is already foreign "
         f"(usually an earlier keyframe of the same teammate, which it refreshes); "
-        f"{_fmt(100 * np.mean(losses) if losses else float('nan'), 1)}% of own frames win a foreign node back. ")
+        f"{_fmt(100 * np.mean(losses) if losses else float('nan'), 2)}% of own frames win a foreign node back. ")
     add(_mechanism(study_table))
     add(f"The memories fill to 50 nodes by round {int(np.median(full_at)) if full_at else 'n/a'} (median over the grid runs). "
         "A single snapshot at the last round is a draw from a fluctuating balance (see "
