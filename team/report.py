@@ -61,9 +61,10 @@ def write_fits(out: Path, results, grid, fine) -> dict:
     for n, (x, share) in curves(results, grid).items():
         if len(x) >= 5:
             fits[f"team_{n}"] = fit_curves(x, share.mean(axis=0))
-    doc = {name: {"ranking": rank_fits(f), **{m: {"params": v["params"], "r2": v["r2"]} for m, v in f.items()}}
+    # fits.json maps each curve set to its models, each with params and r2 (the contract);
+    # the rankings and the method go to summary.json and the report.
+    doc = {name: {m: {"params": v["params"], "r2": v["r2"], "formula": v["formula"]} for m, v in f.items()}
            for name, f in fits.items()}
-    doc["method"] = FIT_METHOD_NOTE
     write_json_atomic(out / "fits.json", doc)
     return fits
 
@@ -457,4 +458,5 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
         "fine_sweep_trend": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in fine_trend.items()},
         "study": study_table, "appearance": agreement, "blind_noise_nodes": noise_nodes,
         "team_size_rho": size_rho, "seed_sd": seed_sd,
+        "fit_rankings": {name: rank_fits(f) for name, f in fits.items()}, "fit_method": FIT_METHOD_NOTE,
     })

@@ -88,11 +88,22 @@ def test_reproduce_writes_figures_fits_and_report(small_dataset, tmp_path):
                  "memory_blind_robot.png", "report.md", "results.csv", "fine_sweep_results.csv", "timings.json"):
         assert (tmp_path / name).stat().st_size > 0, name
     fits = json.loads((tmp_path / "fits.json").read_text())
-    assert {"fine_sweep", "team_2", "team_3"} <= set(fits)
-    for curve_set in ("fine_sweep", "team_2", "team_3"):
-        for model in ("poly3", "log", "power", "exp", "linear"):
-            assert "params" in fits[curve_set][model] and "r2" in fits[curve_set][model]
-        assert sorted(fits[curve_set]["ranking"]) == sorted(["poly3", "log", "power", "exp", "linear"])
+    assert set(fits) == {"fine_sweep", "team_2", "team_3"}
+    for curve_set, models in fits.items():
+        assert set(models) == {"poly3", "log", "power", "exp", "linear"}
+        for fit in models.values():
+            assert set(fit) >= {"params", "r2"}
+    # The fine sweep's fit is the fit of its mean curve, recomputed from the run table.
+    from team.fits import fit_curves
+    with open(tmp_path / "fine_sweep_teams.csv") as f:
+        rows = list(csv.DictReader(f))
+    periods = sorted({int(r["period"]) for r in rows})
+    mean = [np.mean([float(r["team_share_percent"]) for r in rows if int(r["period"]) == p]) for p in periods]
+    again = fit_curves(np.array(periods, float), np.array(mean))
+    for model in ("log", "linear", "poly3"):
+        assert fits["fine_sweep"][model]["r2"] == pytest.approx(again[model]["r2"], abs=1e-3)
+    rankings = json.loads((tmp_path / "summary.json").read_text())["fit_rankings"]
+    assert sorted(rankings["fine_sweep"]) == sorted(["poly3", "log", "power", "exp", "linear"])
     report = (tmp_path / "report.md").read_text()
     for words in ("Spearman", "bootstrap", "log R^2", "blind robot", "Where we differ", "replay the recorded patrol"):
         assert words in report
