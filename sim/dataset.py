@@ -23,7 +23,7 @@ import os
 import queue as queue_mod
 import shutil
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -304,6 +304,7 @@ def make_manifest(config: SimConfig, directory: Path, result: dict) -> dict:
 class Dataset:
     path: Path
     manifest: dict
+    _loaded: dict = field(default_factory=dict, repr=False)  # robot -> checked arrays
 
     @property
     def robots(self) -> list[int]:
@@ -327,7 +328,11 @@ class Dataset:
         raise DatasetError(f"robot {robot} is not in dataset {self.path} (it has robots {self.robots})")
 
     def load(self, robot: int, check: bool = True) -> dict:
-        """``frames`` uint8 [N, 60, 80], ``poses`` [N, 3], ``t`` [N] of one robot."""
+        """``frames`` uint8 [N, 60, 80], ``poses`` [N, 3], ``t`` [N] of one robot.
+
+        Checked loads are kept: a sweep replays the same streams in many runs."""
+        if check and robot in self._loaded:
+            return self._loaded[robot]
         entry = self._entry(robot)
         path = self.path / entry["file"]
         if not path.exists():
@@ -344,6 +349,8 @@ class Dataset:
         if data["frames"].shape != (n, *PREPROCESSED_SHAPE) or data["frames"].dtype != np.uint8:
             raise DatasetError(f"{path}: frames have shape {data['frames'].shape} {data['frames'].dtype}, "
                                f"expected ({n}, 60, 80) uint8")
+        if check:
+            self._loaded[robot] = data
         return data
 
 

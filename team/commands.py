@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -108,6 +107,3 @@ def add_commands(sub) -> None:
         return
     experiments.add_commands(sub)
 
-
-if __name__ == "__main__":
-    sys.exit("use: robot-team learn|live ...")

@@ -65,6 +65,9 @@ def _gng_dict(frame_skip: bool) -> dict:
     return params.to_dict()
 
 
+_DATASETS = {}  # per worker process: each dataset is read and checked once, not once per run
+
+
 def _execute(dataset_path: str, spec: RunSpec, run_dir: str) -> dict:
     """Run one spec (in a worker process); returns its result."""
     from sim.dataset import open_dataset
@@ -72,7 +75,10 @@ def _execute(dataset_path: str, spec: RunSpec, run_dir: str) -> dict:
     from team.sources import DatasetSource
     from team.team import TeamConfig
 
-    ds = open_dataset(dataset_path)
+    key = (dataset_path, os.stat(Path(dataset_path) / "manifest.json").st_mtime_ns)  # a re-recorded one is new
+    if key not in _DATASETS:
+        _DATASETS[key] = open_dataset(dataset_path)
+    ds = _DATASETS[key]
     config = TeamConfig(team=spec.team, period=spec.period, blind=spec.blind, seed=spec.seed,
                         rounds=spec.rounds, gng=_gng_dict(spec.frame_skip))
     source = DatasetSource(ds, spec.team, spec.rounds, loop=spec.loop)
