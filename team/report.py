@@ -220,6 +220,17 @@ def _mechanism(study_table) -> str:
     return text
 
 
+def _noise_mass(run: Path, team) -> float:
+    """Total provenance mass on the noise source in the sighted robots' memories of a run."""
+    from memory import load_memory_arrays
+
+    mass = 0.0
+    for r in team:
+        m = load_memory_arrays(run / f"robot{r}_memory.npz")
+        mass += float(m["provenance"][:, [str(x) for x in m["sources"]].index("noise")].sum())
+    return mass
+
+
 def fill_round(result) -> int | None:
     """First traced round at which every sighted memory had reached its node limit."""
     limit = result["config"]["gng"]["max_nodes"]
@@ -269,16 +280,10 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
     blind_rob = [next(r for r in res["robots"] if r["blind"]) for res in blind_res]
     noise_nodes = [b["composition"]["noise"] for b in blind_rob]
     first_blind = blind_rob[0]
-    noise_in_team = []
-    for s in blind:
-        run = out / "runs" / s.name
-        from memory import load_memory_arrays
-
-        mass = 0.0
-        for r in s.team:
-            m = load_memory_arrays(run / f"robot{r}_memory.npz")
-            mass += float(m["provenance"][:, list(m["sources"]).index("noise")].sum())
-        noise_in_team.append(mass)
+    noise_in_team = [_noise_mass(out / "runs" / s.name, s.team) for s in blind]
+    # Control: the same sighted team and period without the blind robot, from the grid.
+    control = [_noise_mass(out / "runs" / f"grid_n4_p15_s{s.seed}", s.team) for s in blind
+               if (out / "runs" / f"grid_n4_p15_s{s.seed}" / "result.json").exists()]
     full_at = [fill_round(results[s.name]) for s in grid]
     full_at = [f for f in full_at if f is not None]
 
@@ -407,13 +412,17 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
     add("## 6. The blind robot (paper Figure 3)\n")
     add("![blind robot's memory](memory_blind_robot.png)\n")
     add(f"Four sighted robots and one blind robot (robot 6, no camera), period 15. The blind robot's memory holds no node "
-        f"of its own (it has none); its composition by dominant source: {first_blind['composition']} "
+        f"of its own (it has none); its composition by dominant source: "
+        f"{', '.join(f'{k} {v}' for k, v in sorted(first_blind['composition'].items()))} "
         f"({first_blind['nodes']} nodes, {first_blind['clusters']} clusters, {first_blind['keyframes_received']} keyframes received). "
         f"Over {len(blind_rob)} seed(s) it ended with {', '.join(map(str, noise_nodes))} node(s) dominated by its start noise, "
         f"and the sighted teammates' memories held a total noise provenance mass of "
-        f"{', '.join(_fmt(m, 2) for m in noise_in_team)} node-equivalents: the noise the blind robot broadcasts in its "
-        f"first periods, before it has heard anything, is how the paper's 'noise cluster 5' lingers, and provenance "
-        f"shows where it went.\n")
+        f"{', '.join(_fmt(m, 2) for m in noise_in_team)} node-equivalents"
+        + (f", against {', '.join(_fmt(m, 2) for m in control)} for the same four robots without the blind robot "
+           f"(grid runs of the same seeds)" if control else "")
+        + ". Every memory starts from two noise nodes; the blind robot has nothing else to share in its first periods, "
+        "so it broadcasts its noise, and a noise cluster lingers in its memory as the paper's 'noise cluster 5' does; "
+        "provenance shows how much of it the sighted robots still carry.\n")
 
     add("## 7. Provenance against appearance\n")
     add(f"Over the grid's memories, {agreement['nodes']} nodes not dominated by noise: the area of the dominant provenance "
