@@ -35,19 +35,26 @@ def write_json_atomic(path: Path, obj, sort_keys: bool = True) -> None:
     os.replace(tmp, path)
 
 
-def appearance_labels(weights: np.ndarray, recorded: dict) -> tuple[list[str], np.ndarray]:
-    """Area of the nearest recorded frame for each node, and the RMS pixel distance to it."""
-    refs, areas = [], []
-    for rid, frames in sorted(recorded.items()):
-        sub = np.asarray(frames)[::APPEARANCE_STRIDE]
-        refs.append(sub.reshape(len(sub), -1).astype(np.float32) / np.float32(255.0))
-        areas += [ROBOT_AREAS[rid]] * len(sub)
-    refs = np.vstack(refs)
-    d2 = (np.einsum("ij,ij->i", refs, refs)[None, :] - 2.0 * weights @ refs.T
-          + np.einsum("ij,ij->i", weights, weights)[:, None])
-    nearest = np.argmin(d2, axis=1)
-    rms = np.sqrt(np.maximum(d2[np.arange(len(weights)), nearest], 0.0) / weights.shape[1])
-    return [areas[k] for k in nearest], rms
+class AppearanceReference:
+    """The recorded frames that appearance labels are taken from (every 5th of each robot),
+    flattened to float32 once per run, with their areas and squared norms."""
+
+    def __init__(self, recorded: dict):
+        refs, areas = [], []
+        for rid, frames in sorted(recorded.items()):
+            sub = np.asarray(frames)[::APPEARANCE_STRIDE]
+            refs.append(sub.reshape(len(sub), -1).astype(np.float32) / np.float32(255.0))
+            areas += [ROBOT_AREAS[rid]] * len(sub)
+        self.frames = np.vstack(refs)
+        self.areas = areas
+        self.sq = np.einsum("ij,ij->i", self.frames, self.frames)
+
+    def labels(self, weights: np.ndarray) -> tuple[list[str], np.ndarray]:
+        """Area of the nearest recorded frame for each node, and the RMS pixel distance to it."""
+        d2 = self.sq[None, :] - 2.0 * weights @ self.frames.T + np.einsum("ij,ij->i", weights, weights)[:, None]
+        nearest = np.argmin(d2, axis=1)
+        rms = np.sqrt(np.maximum(d2[np.arange(len(weights)), nearest], 0.0) / weights.shape[1])
+        return [self.areas[k] for k in nearest], rms
 
 
 def provenance_area(source: str) -> str:
@@ -56,12 +63,12 @@ def provenance_area(source: str) -> str:
     return ROBOT_AREAS[int(source.removeprefix("robot"))]
 
 
-def robot_summary(robot, team: Team, recorded: dict) -> dict:
+def robot_summary(robot, team: Team, reference: AppearanceReference) -> dict:
     x, z = robot.share()
     mem = robot.memory
     prov = mem.provenance_
     dominant = mem.dominant_source()
-    appearance, rms = appearance_labels(mem.weights_, recorded)
+    appearance, rms = reference.labels(mem.weights_)
     labels, agree, counted = [], 0, 0
     for i in range(z):
         src = robot.sources[dominant[i]]
@@ -103,8 +110,8 @@ def run_team(config: TeamConfig, source, out: Path, figures: bool = True, progre
     if stale.exists():
         stale.unlink()  # a run being redone is incomplete until its new result is written
     team = Team(config, instrument=instrument, log_messages=log_messages).run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
-    recorded = source.recorded()
-    robots = [robot_summary(r, team, recorded) for r in team.robots]
+    reference = AppearanceReference(source.recorded())  # built once, used for every robot
+    robots = [robot_summary(r, team, reference) for r in team.robots]
     sighted = [r for r in robots if not r["blind"]]
     result = {
         "format": "robot-team-result",
