@@ -20,7 +20,7 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from team.experiments import Scale, reproduce  # noqa: E402
+from team.experiments.reproduce import Scale, reproduce  # noqa: E402
 
 
 def main() -> int:

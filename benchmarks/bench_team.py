@@ -27,7 +27,8 @@ from sim.config import SimConfig  # noqa: E402
 from sim.dataset import open_dataset, record  # noqa: E402
 from sim.simulation import to_float  # noqa: E402
 from team.sources import DatasetSource  # noqa: E402
-from team.team import Team, TeamConfig  # noqa: E402
+from team.experiments.observers import ForeignFlows, ShareTrace  # noqa: E402
+from team.team import Team, TeamConfig, TeamObserver  # noqa: E402
 
 
 def main() -> int:
@@ -46,10 +47,20 @@ def main() -> int:
     source = DatasetSource(ds, team_ids, rounds)
     config = TeamConfig(team=team_ids, period=5, seed=0, rounds=rounds)
 
+    # Observers side by side, best of 3 each, interleaved: none, a no-op observer (the
+    # cost of the hooks themselves), and the experiments' share trace and flow counters.
+    kinds = {"no observers": lambda: [], "a no-op observer": lambda: [TeamObserver()],
+             "share trace + foreign flows": lambda: [ShareTrace(config), ForeignFlows(config)]}
+    best = dict.fromkeys(kinds, float("inf"))
+    for _ in range(3):
+        for name, make in kinds.items():
+            team = Team(config, observers=make())
+            start = time.perf_counter()
+            team.run(source, progress=False)
+            best[name] = min(best[name], time.perf_counter() - start)
+    t_team = best["no observers"]
     team = Team(config)
-    start = time.perf_counter()
     team.run(source, progress=False)
-    t_team = time.perf_counter() - start
     inputs = sum(r.memory.n_inputs_ for r in team.robots)
 
     # The same number of inputs into bare memories: each robot's own frames, then as
@@ -73,6 +84,8 @@ def main() -> int:
           f"({t_bare / inputs * 1e6:.1f} us/input)")
     print(f"team overhead: {t_team / t_bare:.2f}x the bare memories' time "
           f"({(t_team - t_bare) / rounds * 1e6:+.0f} us per round for keyframes, clusters, messages and tracing)")
+    for name, t in best.items():
+        print(f"  {name:28s} {t:.2f} s  ({t / t_team:.2f}x no observers)")
     return 0
 
 

@@ -4,14 +4,16 @@ Knows nothing of robots or MuJoCo. ``draw_memory`` (matplotlib) is imported on f
 use, so that learning does not pay for matplotlib's import.
 """
 
-from .gng import NOISE_SOURCE, GrowingNeuralGas, connected_components
-from .memfile import MEMORY_FORMAT_VERSION, load_memory_arrays
+from .gng import FRAME_SHAPE, NOISE_SOURCE, GrowingNeuralGas, connected_components
+from .memfile import MEMORY_FORMAT_VERSION, MemoryFileError, load_memory_arrays
 from .params import GNGParams
 
 __all__ = [
+    "FRAME_SHAPE",
     "GNGParams",
     "GrowingNeuralGas",
     "MEMORY_FORMAT_VERSION",
+    "MemoryFileError",
     "NOISE_SOURCE",
     "connected_components",
     "draw_memory",

@@ -1,9 +1,10 @@
 """Figures of a memory graph, as the paper's Figures 1 and 3 show them.
 
-Each node is drawn as its 80x60 grey image, framed in the colour of its dominant
-provenance source; edges are lines between node centres; the nodes of one cluster
-(connected component) sit together in their own region, placed by a small spring layout
-(own numpy code, fixed seed) snapped to a grid so that images never overlap.
+Each node is drawn as its grey image (:data:`memory.FRAME_SHAPE` by default), framed in
+the colour of its dominant provenance source; edges are lines between node centres; the
+nodes of one cluster (connected component) sit together in their own region, placed by a
+small spring layout (own numpy code, fixed seed) snapped to a grid so that images never
+overlap.
 
 Uses matplotlib's object API with the Agg canvas: no pyplot, no global backend change.
 """
@@ -12,17 +13,18 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .gng import NOISE_SOURCE, GrowingNeuralGas, connected_components
+from common.files import write_figure
+
+from .gng import FRAME_SHAPE, NOISE_SOURCE, GrowingNeuralGas, connected_components
 
 __all__ = ["draw_memory", "layout_memory", "source_color_map"]
 
 # Layout unit: one node cell is CELL_W x CELL_H layout units; at _INCH_PER_UNIT inches
-# per unit and _DPI, an 80x60 image of IMAGE_FRAC of the cell shows at about 1:1.
+# per unit and _DPI, a FRAME_SHAPE image of IMAGE_W x IMAGE_H units shows at about 1:1.
 CELL_W, CELL_H = 1.0, 0.8
 IMAGE_W, IMAGE_H = 0.8, 0.6
 _CLUSTER_PAD = 0.4  # layout units around each cluster's grid
@@ -179,7 +181,7 @@ def _memory_arrays(gng_or_arrays: Any) -> dict[str, Any]:
 
 
 def draw_memory(gng_or_arrays: Any, path: str | os.PathLike,
-                image_shape: tuple[int, int] = (60, 80), own: str | None = None,
+                image_shape: tuple[int, int] = FRAME_SHAPE, own: str | None = None,
                 title: str | None = None,
                 source_colors: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Draw a memory graph to a PNG, as the paper's Figure 1 does.
@@ -189,6 +191,7 @@ def draw_memory(gng_or_arrays: Any, path: str | os.PathLike,
             :func:`memory.load_memory_arrays` (or ``np.load`` of a memory file).
         path: PNG to write (atomically).
         image_shape: (height, width) of a node image; height * width must be dim.
+            The default is :data:`memory.FRAME_SHAPE`.
         own: the owning robot's source, marked in the legend; None takes the file's
             ``own`` when there is one.
         title: figure title; a default names the node and cluster counts.
@@ -284,16 +287,6 @@ def draw_memory(gng_or_arrays: Any, path: str | os.PathLike,
     frames_px = np.column_stack([frames[:, 0] * px, top + frames[:, 1] * px,
                                  frames[:, 2] * px, top + frames[:, 3] * px])
 
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=_DPI)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_figure(path, fig, dpi=_DPI)  # atomic: temporary name, then rename
     return {"size_px": size_px, "node_frames_px": frames_px, "colors": colors,
             "dominant": dominant, "clusters": lay["clusters"]}

@@ -40,13 +40,16 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .memfile import MEMORY_FORMAT_VERSION, load_memory_arrays, write_npz_atomic
-from .params import GNGParams
+from common.files import write_npz
+from common.frames import FRAME_SHAPE
 
-__all__ = ["GrowingNeuralGas", "NOISE_SOURCE", "connected_components"]
+from .memfile import MEMORY_FORMAT_VERSION, load_memory_arrays
+from .params import NOISE_SOURCE, GNGParams
 
-#: Name of the source of the two random start nodes.
-NOISE_SOURCE = "noise"
+__all__ = ["FRAME_SHAPE", "GrowingNeuralGas", "NOISE_SOURCE", "connected_components"]
+
+# FRAME_SHAPE (common.frames): (height, width) of the grey camera frames the memory
+# learns, the default image shape of its figures. The memory itself takes any ``dim``.
 
 #: Tolerance on the sum of a provenance vector given to partial_fit.
 PROVENANCE_TOLERANCE = 1e-4
@@ -138,7 +141,7 @@ class GrowingNeuralGas:
     two random nodes), so a robot that has seen nothing can already share a keyframe.
 
     Args:
-        dim: input dimension (4800 for an 80x60 grey image).
+        dim: input dimension (``FRAME_SHAPE[0] * FRAME_SHAPE[1]`` for a grey frame).
         sources: names of the provenance sources, in column order; must include
             ``"noise"``, the source of the two random start nodes.
         params: hyper-parameters; the default is the paper's experiment settings.
@@ -305,8 +308,8 @@ class GrowingNeuralGas:
         """Learn one input: one iteration of Algorithm 1.
 
         Args:
-            x: (dim,) input vector, any real dtype (e.g. an 80x60 grey image flattened,
-                float in [0, 1]); converted to float32.
+            x: (dim,) input vector, any real dtype (e.g. a grey frame of FRAME_SHAPE
+                flattened, float in [0, 1]); converted to float32.
             provenance: (S,) non-negative weights summing to 1 (within 1e-4) in the
                 order of ``sources``, or a source name (all mass on that source).
 
@@ -331,7 +334,11 @@ class GrowingNeuralGas:
         (eps_b, eps_n, max_age, insert_every, max_nodes, keep_error, skip,
          skip_distance) = self._rates
 
-        xv[...] = x_arr  # to float32, into the [x | q] buffer
+        if x_arr.dtype.char == "f":  # float32, a camera frame: nothing to convert
+            xv[...] = x_arr
+        else:  # to float32; a value beyond its range becomes inf, refused just below
+            with np.errstate(over="ignore", invalid="ignore"):
+                xv[...] = x_arr
         # NaN and inf propagate into |x|^2; checked before any arithmetic on the nodes.
         half_xx = 0.5 * float(x_dot(xv))
         if not math.isfinite(half_xx):
@@ -664,7 +671,7 @@ class GrowingNeuralGas:
                                        dtype=np.int64),
             "state_prev_winner": np.array(prev, dtype=np.int64),
         }
-        write_npz_atomic(path, arrays)
+        write_npz(path, arrays)  # atomic; equal memories give equal bytes
 
     @classmethod
     def load(cls, path: str | os.PathLike, dim: int | None = None) -> "GrowingNeuralGas":
@@ -672,7 +679,8 @@ class GrowingNeuralGas:
 
         Args:
             path: the memory file.
-            dim: if given, the dimension the memory must have (e.g. 4800).
+            dim: if given, the dimension the memory must have (e.g. the pixel count of
+                :data:`FRAME_SHAPE`).
 
         Returns:
             a GrowingNeuralGas that holds the same arrays and continues learning exactly
@@ -680,44 +688,29 @@ class GrowingNeuralGas:
             to draw). The file's ``own`` is read by :func:`load_memory_arrays`.
 
         Raises:
-            ValueError: not a memory file, another format version or dimension, or
-                contents inconsistent with the parameters.
+            FileNotFoundError: no such file.
+            memory.MemoryFileError (a ValueError): not a memory file, another format
+                version or dimension, or corrupt contents (NaN or inf, wrong shapes or
+                dtypes, provenance off the simplex, inconsistent edges or state): every
+                check of :func:`load_memory_arrays`. Nothing is built before all pass.
         """
-        arrays = load_memory_arrays(path, dim=dim)
-        params = GNGParams.from_dict(arrays["params"])
+        arrays = load_memory_arrays(path, dim=dim)  # checks everything used below
+        params = GNGParams.from_dict(arrays["params"])  # {}: the defaults
         weights, sources = arrays["weights"], arrays["sources"]
         z = len(weights)
-        if z < 2:
-            raise ValueError(f"{path}: a memory needs at least 2 nodes, the file has {z}")
-        if z > params.max_nodes:
-            raise ValueError(f"{path}: {z} nodes but max_nodes is {params.max_nodes}")
-        ages = arrays["edge_ages"]
-        if ages.size and (ages.min() < 0 or ages.max() > params.max_edge_age):
-            raise ValueError(f"{path}: edge ages must be in 0..{params.max_edge_age}")
-        prov = arrays["provenance"]
-        if prov.size and (prov.min() < 0 or np.abs(prov.sum(axis=1) - 1).max() > PROVENANCE_TOLERANCE):
-            raise ValueError(f"{path}: provenance rows must be non-negative and sum to 1")
 
         self = cls.__new__(cls)
         self.dim, self.sources, self.params, self.random_state = (
             weights.shape[1], sources, params, None)
         self._allocate()
         slots = arrays.get("state_slots", np.arange(z, dtype=np.int64))
-        slots = np.asarray(slots, dtype=np.int64)
-        if (slots.shape != (z,) or slots.min() < 0 or slots.max() >= params.max_nodes
-                or np.any(np.diff(slots) <= 0)):
-            raise ValueError(f"{path}: 'state_slots' must be {z} ascending slots < max_nodes")
         sq_norms = arrays.get("state_sq_norms")
         if sq_norms is None:
             w64 = weights.astype(np.float64)
             sq_norms = np.einsum("ij,ij->i", w64, w64)
-        elif np.asarray(sq_norms).shape != (z,) or np.asarray(sq_norms).dtype != np.float64:
-            raise ValueError(f"{path}: 'state_sq_norms' must be float64 of shape ({z},)")
-        wins = np.asarray(arrays.get("state_wins", np.zeros(z, dtype=np.int64)))
-        if wins.shape != (z,) or wins.dtype.kind not in "iu":
-            raise ValueError(f"{path}: 'state_wins' must be integers of shape ({z},)")
+        wins = arrays.get("state_wins", np.zeros(z, dtype=np.int64))
         self._w[slots] = weights
-        self._p[slots] = prov
+        self._p[slots] = arrays["provenance"]
         self._half_sq[slots] = 0.5 * sq_norms
         for slot, count in zip(slots.tolist(), wins.tolist()):
             self._wins[slot] = int(count)
@@ -726,23 +719,13 @@ class GrowingNeuralGas:
         self._n_live = z
         self._free = sorted(set(range(params.max_nodes)) - set(slots.tolist()))
         heapq.heapify(self._free)
-        seen = set()
-        for (i, j), age in zip(arrays["edges"].tolist(), ages.tolist()):
+        for (i, j), age in zip(arrays["edges"].tolist(), arrays["edge_ages"].tolist()):
             a, b = int(slots[i]), int(slots[j])
-            if (min(a, b), max(a, b)) in seen:
-                raise ValueError(f"{path}: edge ({i}, {j}) appears twice")
-            seen.add((min(a, b), max(a, b)))
             self._adj[a][b] = age
             self._adj[b][a] = age
         if "state_counters" in arrays:
-            counters = np.asarray(arrays["state_counters"]).tolist()
-            if len(counters) != 3:
-                raise ValueError(f"{path}: 'state_counters' must hold 3 integers")
-            self.n_inputs_, self.n_skipped_, self._n_steps = (int(c) for c in counters)
+            self.n_inputs_, self.n_skipped_, self._n_steps = arrays["state_counters"].tolist()
         if "state_prev_winner" in arrays:
             prev = int(arrays["state_prev_winner"])
-            if not -1 <= prev < z:
-                raise ValueError(f"{path}: 'state_prev_winner' must be -1 or a node index")
             self._prev_winner = int(slots[prev]) if prev >= 0 else -1
         return self
-

@@ -6,7 +6,7 @@ Arrays (all loaded with ``allow_pickle=False``):
 key                dtype, shape         meaning
 =================  ===================  ===============================================
 format_version     int64, ()            :data:`MEMORY_FORMAT_VERSION`
-weights            float32, [z, dim]    node reference vectors (4800 = 80x60 grey)
+weights            float32, [z, dim]    node reference vectors (a flattened grey frame)
 provenance         float32, [z, S]      node provenance, rows on the simplex
 sources            unicode, [S]         source names, in the column order of provenance
 edges              int64, [E, 2]        node index pairs (i < j), sorted
@@ -25,65 +25,127 @@ The ``state_*`` arrays make save-then-load continue learning exactly as the save
 memory would have; a file without them (written by another tool) still loads, with the
 counters at zero. No random numbers are drawn after construction, so no generator state
 is stored.
+
+The file is written through the project's one atomic writer (:mod:`common.files`),
+uncompressed with fixed zip timestamps, so equal memories give byte-identical files.
+
+Reading refuses a corrupt file with :class:`MemoryFileError` (a ``ValueError``), one
+message naming the file and the problem: NaN or inf in any array, an array of the
+wrong dtype kind or shape, provenance rows off the simplex (negative, or a sum off 1
+by more than :data:`FILE_PROVENANCE_TOLERANCE`), negative errors, edges out of range,
+repeated or self-loops, edge ages beyond ``max_edge_age``, more nodes than
+``max_nodes``, a ``params`` document that is not a complete, well-typed
+:class:`memory.GNGParams`, internal state inconsistent with the rest, and cached norms
+that disagree with the weights (a memory edited by hand: drop ``state_sq_norms`` and
+they are recomputed).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from typing import Any
 
 import numpy as np
 
-__all__ = ["MEMORY_FORMAT_VERSION", "load_memory_arrays", "write_npz_atomic"]
+from common.errors import InputError, SchemaError
+
+from .params import NOISE_SOURCE, GNGParams
+
+__all__ = ["FILE_PROVENANCE_TOLERANCE", "MEMORY_FORMAT_VERSION", "MemoryFileError",
+           "load_memory_arrays"]
 
 #: Version of the memory file layout written by :meth:`GrowingNeuralGas.save`.
 MEMORY_FORMAT_VERSION = 1
+
+#: Largest |row sum - 1| of a provenance row read from a file (rows are float32 and
+#: renormalised every few steps, so a saved memory is within ~1e-6).
+FILE_PROVENANCE_TOLERANCE = 1e-3
+
+# Cached squared norms must agree with |w|^2 recomputed in float64 within
+# _NORM_RTOL * (|w|^2 + the largest |w|^2 of the memory). The incremental update of the
+# cache stays within 5e-7 of that scale on camera frames and 2-d demos, 3e-6 with rates
+# as low as 1e-5 over 1e5 steps (measured): 1e-4 leaves a wide margin, and still
+# catches an edited node (not a nudge of one pixel of a 4800-d frame).
+_NORM_RTOL = 1e-4
 
 _REQUIRED = ("format_version", "weights", "provenance", "sources", "edges", "edge_ages",
              "errors", "own")
 _STATE = ("state_slots", "state_sq_norms", "state_counters", "state_prev_winner",
           "state_wins")
+_KIND_TEXT = {"f": ("a", "float"), "iu": ("an", "integer"), "U": ("a", "unicode")}
 
 
-def write_npz_atomic(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
-    """Write ``arrays`` to ``path`` as an uncompressed npz, atomically.
+class MemoryFileError(InputError):
+    """A file that is not a readable memory file, or a corrupt one.
 
-    The archive is written to a temporary file in the same directory and renamed over
-    ``path`` (``os.replace``), so a reader never sees half a file. ``path`` is used as
-    given (numpy's habit of appending ``.npz`` does not apply).
-    """
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=directory)
+    A ``ValueError`` (through :class:`common.errors.InputError`): the message is one
+    line naming the file and the problem, which the command line prints as is."""
+
+
+def _fail(path: str, problem: str) -> MemoryFileError:
+    return MemoryFileError(f"{path}: {problem}")
+
+
+def _where(mask: np.ndarray) -> str:
+    index = tuple(int(i) for i in np.argwhere(mask)[0])
+    if not index:
+        return "a single value"
+    return f"at index {index[0] if len(index) == 1 else index}"
+
+
+def _array(path: str, raw: dict, key: str, kinds: str, shape: tuple) -> np.ndarray:
+    """``raw[key]``, checked: no NaN or inf, dtype of one of ``kinds``, ``shape``
+    (None: any length on that axis)."""
+    value = raw[key]
+    if value.dtype.kind in "fc" and not np.all(np.isfinite(value)):
+        raise _fail(path, f"'{key}' contains NaN or inf ({_where(~np.isfinite(value))})")
+    if value.dtype.kind not in kinds or value.ndim != len(shape) or any(
+            n is not None and n != m for n, m in zip(shape, value.shape)):
+        article, kind = _KIND_TEXT[kinds]
+        if shape:
+            dims = ", ".join("*" if n is None else str(n) for n in shape)
+            wanted = f"{article} {kind} array of shape [{dims}]"
+        else:
+            wanted = f"a single {kind} (a 0-d array)"
+        raise _fail(path, f"'{key}' must be {wanted}, got {value.dtype} of shape "
+                          f"{list(value.shape)}")
+    return value
+
+
+def _as_float32(path: str, key: str, value: np.ndarray) -> np.ndarray:
+    with np.errstate(over="ignore"):
+        out = value.astype(np.float32, copy=False)
+    if not np.all(np.isfinite(out)):
+        raise _fail(path, f"'{key}' has values too large for float32 "
+                          f"({_where(~np.isfinite(out))})")
+    return out
+
+
+def _read(path: str) -> dict[str, np.ndarray]:
     try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        archive = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
         raise
-
-
-def _scalar_str(value: np.ndarray, key: str, path: str) -> str:
-    if value.ndim != 0 or value.dtype.kind != "U":
-        raise ValueError(f"{path}: '{key}' must be a 0-d unicode string, got "
-                         f"{value.dtype} of shape {value.shape}")
-    return str(value[()])
-
-
-def _scalar_int(value: np.ndarray, key: str, path: str) -> int:
-    if value.ndim != 0 or value.dtype.kind not in "iu":
-        raise ValueError(f"{path}: '{key}' must be a 0-d integer, got "
-                         f"{value.dtype} of shape {value.shape}")
-    return int(value[()])
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise _fail(path, f"not a memory file (not a readable npz archive: {exc})") from None
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise _fail(path, "not a memory file (a single .npy array, not an npz archive)")
+    with archive:
+        missing = [k for k in _REQUIRED if k not in archive.files]
+        if missing:
+            raise _fail(path, f"not a memory file (missing arrays: {', '.join(missing)})")
+        raw = {}
+        for key in archive.files:
+            if key not in _REQUIRED + _STATE + ("params",):
+                continue
+            try:
+                raw[key] = archive[key]
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+                # e.g. an object array, refused without pickle, or a damaged member
+                raise _fail(path, f"not a memory file (array '{key}' is unreadable: {exc})") from None
+    return raw
 
 
 def load_memory_arrays(path: str | os.PathLike, dim: int | None = None) -> dict[str, Any]:
@@ -91,104 +153,165 @@ def load_memory_arrays(path: str | os.PathLike, dim: int | None = None) -> dict[
 
     Args:
         path: a memory file written by :meth:`GrowingNeuralGas.save`.
-        dim: if given, the input dimension the weights must have (4800 for 80x60).
+        dim: if given, the input dimension the weights must have (the pixel count of
+            :data:`memory.FRAME_SHAPE` for camera frames).
 
     Returns:
         dict with ``weights`` float32 [z, dim], ``provenance`` float32 [z, S],
         ``sources`` tuple of S str, ``edges`` int64 [E, 2], ``edge_ages`` int64 [E],
         ``errors`` float64 [z], ``own`` str, ``format_version`` int, ``params`` dict
-        (empty if the file has none), and the ``state_*`` arrays when present.
+        (empty if the file has none), and the ``state_*`` arrays (checked, int64 or
+        float64) when present.
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: not an npz archive, a missing array, another format version,
-            another dimension than ``dim``, or inconsistent shapes.
+        MemoryFileError (a ValueError): not an npz archive, a missing array, another
+            format version, another dimension than ``dim``, or corrupt contents (see
+            the module documentation). The message names the file and the problem.
     """
+
     path = os.fspath(path)
-    try:
-        archive = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"{path} is not a memory file (not a readable npz archive: {exc})") from None
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        raise ValueError(f"{path} is not a memory file (a single .npy array, not an npz archive)")
-    with archive:
-        missing = [k for k in _REQUIRED if k not in archive.files]
-        if missing:
-            raise ValueError(f"{path} is not a memory file (missing arrays: {', '.join(missing)})")
-        try:
-            raw = {k: archive[k] for k in archive.files if k in _REQUIRED + _STATE + ("params",)}
-        except ValueError as exc:  # e.g. an object array, refused without pickle
-            raise ValueError(f"{path} is not a memory file ({exc})") from None
+    raw = _read(path)
 
-    version = _scalar_int(raw["format_version"], "format_version", path)
+    version = _array(path, raw, "format_version", "iu", ())
+    version = int(version[()])
     if version != MEMORY_FORMAT_VERSION:
-        raise ValueError(f"{path}: memory file format version {version}, this code reads "
-                         f"version {MEMORY_FORMAT_VERSION}")
+        raise _fail(path, f"memory file format version {version}, this code reads "
+                          f"version {MEMORY_FORMAT_VERSION}")
 
-    weights = raw["weights"]
-    if weights.ndim != 2 or weights.dtype.kind != "f":
-        raise ValueError(f"{path}: 'weights' must be a float [z, dim] array, got "
-                         f"{weights.dtype} of shape {weights.shape}")
+    # The parameters first: they bound the node count, edge ages and slots.
+    params_doc: dict[str, Any] = {}
+    params = GNGParams()
+    if "params" in raw:
+        text = str(_array(path, raw, "params", "U", ())[()])
+        try:
+            params_doc = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise _fail(path, f"'params' is not valid JSON ({exc})") from None
+        try:
+            params = GNGParams.from_dict(params_doc, strict=True)
+        except SchemaError as exc:
+            raise _fail(path, f"'params': {exc}") from None
+
+    sources_arr = _array(path, raw, "sources", "U", (None,))
+    sources = tuple(str(s) for s in sources_arr)
+    if not sources or not all(sources):
+        raise _fail(path, f"'sources' must be non-empty names, got {sources}")
+    if len(set(sources)) != len(sources):
+        raise _fail(path, f"'sources' has duplicate names: {sources}")
+    if NOISE_SOURCE not in sources:
+        raise _fail(path, f"'sources' lacks {NOISE_SOURCE!r} (the start nodes' source): {sources}")
+    n_sources = len(sources)
+
+    weights = _array(path, raw, "weights", "f", (None, None))
     z, file_dim = weights.shape
+    if file_dim < 1:
+        raise _fail(path, "'weights' has dimension 0")
     if dim is not None and file_dim != dim:
-        raise ValueError(f"{path}: memory has dimension {file_dim}, expected {dim}")
-    if not np.all(np.isfinite(weights)):
-        raise ValueError(f"{path}: 'weights' contains NaN or inf")
+        raise _fail(path, f"memory has dimension {file_dim}, expected {dim}")
+    weights = _as_float32(path, "weights", weights)
+    if z < 2:
+        raise _fail(path, f"a memory has at least 2 nodes, the file has {z}")
+    if z > params.max_nodes:
+        raise _fail(path, f"{z} nodes but params max_nodes is {params.max_nodes}")
 
-    sources = raw["sources"]
-    if sources.ndim != 1 or sources.dtype.kind != "U":
-        raise ValueError(f"{path}: 'sources' must be a 1-d unicode array, got "
-                         f"{sources.dtype} of shape {sources.shape}")
-    sources_t = tuple(str(s) for s in sources)
-    if len(set(sources_t)) != len(sources_t):
-        raise ValueError(f"{path}: 'sources' has duplicate names: {sources_t}")
+    provenance = _as_float32(path, "provenance",
+                             _array(path, raw, "provenance", "f", (z, n_sources)))
+    negative = provenance < 0
+    if negative.any():
+        row = int(np.argwhere(negative)[0][0])
+        raise _fail(path, f"'provenance' row {row} has a negative component: "
+                          f"{provenance[row].tolist()}")
+    sums = provenance.astype(np.float64).sum(axis=1)
+    off = np.abs(sums - 1.0)
+    if off.max() > FILE_PROVENANCE_TOLERANCE:
+        row = int(off.argmax())
+        raise _fail(path, f"'provenance' row {row} sums to {sums[row]:.6g}, not 1 "
+                          f"(tolerance {FILE_PROVENANCE_TOLERANCE})")
 
-    provenance = raw["provenance"]
-    if provenance.shape != (z, len(sources_t)) or provenance.dtype.kind != "f":
-        raise ValueError(f"{path}: 'provenance' must be float [{z}, {len(sources_t)}], got "
-                         f"{provenance.dtype} of shape {provenance.shape}")
+    errors = _array(path, raw, "errors", "f", (z,)).astype(np.float64, copy=False)
+    if (errors < 0).any():
+        raise _fail(path, f"'errors' has a negative error ({_where(errors < 0)}): "
+                          f"errors are accumulated squared distances")
 
     edges = raw["edges"]
-    if edges.size == 0:
+    if edges.size == 0 and edges.dtype.kind in "iu":
         edges = edges.reshape(0, 2)
-    if edges.ndim != 2 or edges.shape[1] != 2 or edges.dtype.kind not in "iu":
-        raise ValueError(f"{path}: 'edges' must be an integer [E, 2] array, got "
-                         f"{edges.dtype} of shape {edges.shape}")
-    if edges.size and (edges.min() < 0 or edges.max() >= z):
-        raise ValueError(f"{path}: 'edges' refers to nodes outside 0..{z - 1}")
-    if np.any(edges[:, 0] == edges[:, 1]):
-        raise ValueError(f"{path}: 'edges' has a self-loop")
-    edge_ages = raw["edge_ages"]
-    if edge_ages.shape != (len(edges),) or edge_ages.dtype.kind not in "iu":
-        raise ValueError(f"{path}: 'edge_ages' must be an integer [{len(edges)}] array, got "
-                         f"{edge_ages.dtype} of shape {edge_ages.shape}")
-    errors = raw["errors"]
-    if errors.shape != (z,) or errors.dtype.kind != "f":
-        raise ValueError(f"{path}: 'errors' must be a float [{z}] array, got "
-                         f"{errors.dtype} of shape {errors.shape}")
+        raw["edges"] = edges
+    edges = _array(path, raw, "edges", "iu", (None, 2)).astype(np.int64, copy=False)
+    outside = ((edges < 0) | (edges >= z)).any(axis=1)
+    if outside.any():
+        k = int(np.flatnonzero(outside)[0])
+        raise _fail(path, f"'edges' refers to a node outside 0..{z - 1} "
+                          f"(edge {k}: {edges[k].tolist()})")
+    loops = edges[:, 0] == edges[:, 1]
+    if loops.any():
+        raise _fail(path, f"'edges' has a self-loop (edge {int(np.flatnonzero(loops)[0])})")
+    pairs = np.sort(edges, axis=1)
+    if len(np.unique(pairs, axis=0)) != len(pairs):
+        raise _fail(path, "'edges' has the same edge twice")
+    edge_ages = _array(path, raw, "edge_ages", "iu", (len(edges),)).astype(np.int64, copy=False)
+    if edge_ages.size and (edge_ages.min() < 0 or edge_ages.max() > params.max_edge_age):
+        raise _fail(path, f"'edge_ages' must be in 0..{params.max_edge_age} (params max_edge_age), "
+                          f"got {int(edge_ages.min())}..{int(edge_ages.max())}")
+
+    own = str(_array(path, raw, "own", "U", ())[()])
+    if own and (own not in sources or own == NOISE_SOURCE):
+        raise _fail(path, f"'own' is {own!r}: it must be '' or a robot source among {sources}")
 
     out: dict[str, Any] = {
         "format_version": version,
-        "weights": weights.astype(np.float32, copy=False),
-        "provenance": provenance.astype(np.float32, copy=False),
-        "sources": sources_t,
-        "edges": edges.astype(np.int64, copy=False),
-        "edge_ages": edge_ages.astype(np.int64, copy=False),
-        "errors": errors.astype(np.float64, copy=False),
-        "own": _scalar_str(raw["own"], "own", path),
-        "params": {},
+        "weights": weights,
+        "provenance": provenance,
+        "sources": sources,
+        "edges": edges,
+        "edge_ages": edge_ages,
+        "errors": errors,
+        "own": own,
+        "params": params_doc,
     }
-    if "params" in raw:
-        text = _scalar_str(raw["params"], "params", path)
-        try:
-            out["params"] = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: 'params' is not valid JSON ({exc})") from None
-        if not isinstance(out["params"], dict):
-            raise ValueError(f"{path}: 'params' must be a JSON object")
-    for key in _STATE:
-        if key in raw:
-            out[key] = raw[key]
+    out.update(_check_state(path, raw, weights, params))
+    return out
+
+
+def _check_state(path: str, raw: dict, weights: np.ndarray, params: GNGParams) -> dict[str, np.ndarray]:
+    """The internal ``state_*`` arrays present in ``raw``, checked and cast."""
+    z = len(weights)
+    out: dict[str, np.ndarray] = {}
+    if "state_slots" in raw:
+        slots = _array(path, raw, "state_slots", "iu", (z,)).astype(np.int64, copy=False)
+        if slots.min() < 0 or slots.max() >= params.max_nodes or np.any(np.diff(slots) <= 0):
+            raise _fail(path, f"'state_slots' must be {z} ascending slots in "
+                              f"0..{params.max_nodes - 1} (params max_nodes)")
+        out["state_slots"] = slots
+    if "state_sq_norms" in raw:
+        cached = _array(path, raw, "state_sq_norms", "f", (z,)).astype(np.float64, copy=False)
+        w64 = weights.astype(np.float64)
+        fresh = np.einsum("ij,ij->i", w64, w64)
+        tolerance = _NORM_RTOL * (fresh + fresh.max())
+        bad = np.abs(cached - fresh) > tolerance
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise _fail(path, f"'state_sq_norms' disagree with the weights (node {i}: cached "
+                              f"{cached[i]:.9g}, |w|^2 = {fresh[i]:.9g}); if the weights were "
+                              f"edited, remove 'state_sq_norms' and they are recomputed")
+        out["state_sq_norms"] = cached
+    if "state_wins" in raw:
+        wins = _array(path, raw, "state_wins", "iu", (z,)).astype(np.int64, copy=False)
+        if (wins < 0).any():
+            raise _fail(path, f"'state_wins' has a negative count ({_where(wins < 0)})")
+        out["state_wins"] = wins
+    if "state_counters" in raw:
+        counters = _array(path, raw, "state_counters", "iu", (3,)).astype(np.int64, copy=False)
+        n_inputs, n_skipped, n_steps = counters.tolist()
+        if min(counters.tolist()) < 0 or n_skipped > n_inputs or n_steps != n_inputs - n_skipped:
+            raise _fail(path, f"'state_counters' (inputs, skipped, steps) = {tuple(counters.tolist())} "
+                              f"are inconsistent: counts >= 0 and steps = inputs - skipped")
+        out["state_counters"] = counters
+    if "state_prev_winner" in raw:
+        prev = int(_array(path, raw, "state_prev_winner", "iu", ())[()])
+        if not -1 <= prev < z:
+            raise _fail(path, f"'state_prev_winner' is {prev}: it must be -1 or a node index "
+                              f"in 0..{z - 1}")
+        out["state_prev_winner"] = np.array(prev, dtype=np.int64)
     return out

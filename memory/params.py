@@ -13,12 +13,18 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from common.errors import SchemaError
+
 __all__ = ["GNGParams"]
 
 
 def _is_int(value: Any) -> bool:
     # bool is an int subclass; a flag is never a valid count.
     return isinstance(value, int) and not isinstance(value, bool)
+
+
+#: Name of the source of the two random start nodes.
+NOISE_SOURCE = "noise"
 
 
 @dataclass(frozen=True)
@@ -40,8 +46,9 @@ class GNGParams:
             the previous input and its squared distance to it is below
             ``skip_distance``. Off by default.
         skip_distance: squared Euclidean distance threshold of the frame skipping, in
-            input units squared. For 4800-d images in [0, 1], 1.0 is a root mean
-            square pixel difference of about 0.014.
+            input units squared. For d-pixel images in [0, 1], 1.0 is a root mean
+            square pixel difference of 1 / sqrt(d) (about 0.014 for a
+            :data:`memory.FRAME_SHAPE` frame).
     """
 
     max_nodes: int = 50
@@ -96,14 +103,59 @@ class GNGParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "GNGParams":
-        """Parameters from :meth:`to_dict` output; missing fields take their defaults.
+    def from_dict(cls, data: Mapping[str, Any], strict: bool = False) -> "GNGParams":
+        """Parameters from :meth:`to_dict` output (e.g. read back from JSON).
+
+        Args:
+            data: a mapping of field names to JSON values.
+            strict: every field must be present, as in a document written by this
+                program (a memory file, a result); otherwise a missing field takes
+                its default.
 
         Raises:
-            ValueError: an unknown field, or a value out of range.
+            common.errors.SchemaError (a ValueError): ``data`` is not a mapping, or
+                has an unknown key, a missing key (``strict``), a value of the wrong
+                type (``"5"`` or ``5.0`` for an int, ``true`` for a number) or a
+                value out of range. The message names the key.
         """
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown GNGParams field(s): {', '.join(unknown)}")
-        return cls(**dict(data))
+        if not isinstance(data, Mapping):
+            raise SchemaError(f"GNGParams: expected a JSON object of parameters, got "
+                              f"{type(data).__name__}")
+        kinds = _field_kinds()
+        known = ", ".join(kinds)
+        for key in data:
+            if key not in kinds:
+                raise SchemaError(f"GNGParams: unknown key {key!r} (known: {known})")
+        if strict:
+            missing = [key for key in kinds if key not in data]
+            if missing:
+                raise SchemaError(f"GNGParams: missing key{'s' * (len(missing) > 1)} "
+                                  f"{', '.join(map(repr, missing))} (a saved document holds "
+                                  f"every parameter: {known})")
+        for key, value in data.items():
+            kind = kinds[key]
+            if kind is bool:
+                ok = isinstance(value, bool)
+            elif kind is int:
+                ok = _is_int(value)
+            else:  # a float; JSON may write a whole number without a point
+                ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not ok:
+                wanted = {bool: "true or false", int: "an integer"}.get(kind, "a number")
+                raise SchemaError(f"GNGParams: key {key!r} must be {wanted}, got {value!r} "
+                                  f"({type(value).__name__})")
+        try:
+            return cls(**dict(data))
+        except ValueError as exc:  # out of range: __post_init__ names the field
+            text = str(exc)
+            for key in kinds:
+                prefix = f"GNGParams.{key} "
+                if text.startswith(prefix):
+                    text = f"key {key!r} {text[len(prefix):]}"
+                    break
+            raise SchemaError(f"GNGParams: {text}") from None
+
+
+def _field_kinds() -> dict[str, type]:
+    """Each field's type (int, float or bool), from its default, in field order."""
+    return {f.name: type(f.default) for f in dataclasses.fields(GNGParams)}

@@ -1,28 +1,56 @@
 """Plain frozen configs of the simulation, serialisable to the JSON of a manifest.
 
 A dataset's manifest holds ``SimConfig.to_dict()``; ``SimConfig.from_dict`` rebuilds the
-exact run from it, which is how ``robot-team verify`` regenerates a dataset.
+exact run from it (strictly: every key present, none unknown, each of its type), which is
+how ``robot-team verify`` regenerates a dataset.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-ROBOT_AREAS = {1: "corridor_a", 2: "corridor_b", 3: "passageway", 4: "car_park", 5: "road"}
-PREPROCESSED_SHAPE = (60, 80)  # (height, width) of the grey frames the memories learn
+from common.errors import InputError
+from common.frames import FRAME_SHAPE
+from sim.areas import AREA_SPECS, ROBOT_IDS, robots_text
+from sim.schema import dataclass_from_dict, is_int, is_number
+
+# Robot id -> the name of the area it patrols, derived from sim.areas.AREA_SPECS.
+ROBOT_AREAS = {spec.robot: spec.name for spec in AREA_SPECS}
+PREPROCESSED_SHAPE = FRAME_SHAPE  # (height, width) of the grey frames the memories learn
 GL_BACKENDS = ("egl", "osmesa")
+FPS_RANGE = (1.0, 200.0)          # frames per second of simulated time
+TIMESTEP_RANGE = (1e-4, 0.05)     # physics step, seconds
+MAX_FRAMES = 1_000_000            # frames per robot: over a day of patrol at 10 fps
+MAX_RENDER = (640, 480)           # the offscreen buffer
 
 
-class ConfigError(ValueError):
-    """A configuration value is out of range; the message names it and the fix."""
+class ConfigError(InputError):
+    """A configuration value is out of range; the message names it and the fix.
+
+    ``key`` is the config field at fault (dotted, e.g. ``camera.width``)."""
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
+
+
+def _finite(config, where: str = "") -> None:
+    """Every float field of a config dataclass is a finite number."""
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        values = value if isinstance(value, tuple) else (value,)
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ConfigError(f"{where}{f.name} must be a finite number, got {v}", key=f"{where}{f.name}")
 
 
 @dataclass(frozen=True)
 class CameraConfig:
-    width: int = 320          # render size in pixels, before preprocessing to 80x60
+    width: int = 320          # render size in pixels, before preprocessing to the frame shape
     height: int = 240
     fovy: float = 60.0        # vertical field of view, degrees
     mount_height: float = 0.5  # metres above the ground
@@ -32,12 +60,21 @@ class CameraConfig:
     gl: str = "egl"
 
     def validate(self) -> None:
-        if self.width <= 0 or self.height <= 0:
-            raise ConfigError(f"render size {self.width}x{self.height} must be positive (e.g. --size 320x240)")
-        if self.width > 640 or self.height > 480:
-            raise ConfigError(f"render size {self.width}x{self.height} exceeds the offscreen buffer 640x480")
+        if not (is_int(self.width) and is_int(self.height)) or self.width <= 0 or self.height <= 0:
+            raise ConfigError(f"--size {self.width}x{self.height} must be a positive whole number of pixels "
+                              f"each way (e.g. --size 320x240)", key="camera.width")
+        if self.width > MAX_RENDER[0] or self.height > MAX_RENDER[1]:
+            raise ConfigError(f"--size {self.width}x{self.height} exceeds the offscreen buffer "
+                              f"{MAX_RENDER[0]}x{MAX_RENDER[1]}: choose a smaller size", key="camera.width")
         if self.gl not in GL_BACKENDS:
-            raise ConfigError(f"unknown GL backend {self.gl!r}: choose one of {', '.join(GL_BACKENDS)}")
+            raise ConfigError(f"unknown GL backend --gl {self.gl!r}: choose one of {', '.join(GL_BACKENDS)}",
+                              key="camera.gl")
+        _finite(self, "camera.")
+        if not 1.0 <= self.fovy <= 170.0:
+            raise ConfigError(f"camera.fovy must be from 1 to 170 degrees, got {self.fovy}", key="camera.fovy")
+        if not 0.1 <= self.mount_height <= 3.0:
+            raise ConfigError(f"camera.mount_height must be from 0.1 to 3 m, got {self.mount_height}",
+                              key="camera.mount_height")
 
 
 @dataclass(frozen=True)
@@ -46,16 +83,28 @@ class PatrolConfig:
     speed_jitter: float = 0.1     # per-robot nominal speed drawn in speed * (1 +- jitter)
     speed_wobble: float = 0.08    # slow multiplicative speed noise (std of an OU process)
     pause_prob: float = 0.15      # chance of pausing on reaching a waypoint
-    pause_range: tuple = (1.0, 3.0)  # seconds
+    pause_range: tuple[float, float] = (1.0, 3.0)  # seconds
     heading_noise: float = 0.15   # rad/s std of an OU disturbance of the turn rate
     lookahead: float = 0.7        # pure pursuit look-ahead distance, m
     control_hz: float = 25.0
+
+    def validate(self) -> None:
+        _finite(self, "patrol.")
+        if not 0.0 <= self.pause_prob <= 1.0:
+            raise ConfigError(f"patrol.pause_prob must be from 0 to 1, got {self.pause_prob}", key="patrol.pause_prob")
+        lo, hi = self.pause_range
+        if not 0.0 <= lo <= hi:
+            raise ConfigError(f"patrol.pause_range must be [low, high] seconds with 0 <= low <= high, "
+                              f"got {list(self.pause_range)}", key="patrol.pause_range")
+        for key in ("speed", "lookahead", "control_hz"):
+            if getattr(self, key) <= 0:
+                raise ConfigError(f"patrol.{key} must be positive, got {getattr(self, key)}", key=f"patrol.{key}")
 
 
 @dataclass(frozen=True)
 class SimConfig:
     seed: int = 0
-    robots: tuple = (1, 2, 3, 4, 5)
+    robots: tuple[int, ...] = ROBOT_IDS
     frames: int = 2500
     fps: float = 10.0
     timestep: float = 0.005
@@ -64,21 +113,44 @@ class SimConfig:
     patrol: PatrolConfig = field(default_factory=PatrolConfig)
 
     def validate(self) -> None:
-        if self.frames <= 0:
-            raise ConfigError(f"--frames must be a positive number of frames, got {self.frames}")
-        if self.fps <= 0:
-            raise ConfigError(f"--fps must be positive, got {self.fps}")
+        if not is_int(self.seed) or self.seed < 0:
+            raise ConfigError(f"--seed must be a non-negative whole number, got {self.seed!r}", key="seed")
+        if not is_int(self.frames) or not 1 <= self.frames <= MAX_FRAMES:
+            raise ConfigError(f"--frames must be a whole number of frames from 1 to {MAX_FRAMES}, "
+                              f"got {self.frames!r}", key="frames")
+        self._validate_timing()
         if not self.robots:
-            raise ConfigError("no robots selected: pass e.g. --robots 1,2,3")
+            raise ConfigError("no robots selected: pass e.g. --robots 1,2,3", key="robots")
+        if not isinstance(self.robots, (tuple, list)) or not all(is_int(r) for r in self.robots):
+            raise ConfigError(f"--robots must be robot ids (whole numbers), got {self.robots!r}", key="robots")
         unknown = [r for r in self.robots if r not in ROBOT_AREAS]
         if unknown:
-            raise ConfigError(f"unknown robot {unknown[0]}: robots are 1-5 ({', '.join(f'{k}={v}' for k, v in ROBOT_AREAS.items())})")
+            raise ConfigError(f"unknown robot {unknown[0]!r} in --robots: robots are {robots_text()}", key="robots")
         if len(set(self.robots)) != len(self.robots):
-            raise ConfigError(f"robot listed twice in {list(self.robots)}")
+            twice = next(r for r in self.robots if list(self.robots).count(r) > 1)
+            raise ConfigError(f"robot {twice} is listed twice in --robots {','.join(map(str, self.robots))}: "
+                              f"list each robot once", key="robots")
+        if not is_number(self.light_jitter) or not 0.0 <= self.light_jitter < 1.0:
+            raise ConfigError(f"light_jitter must be from 0 to below 1, got {self.light_jitter!r}", key="light_jitter")
+        self.camera.validate()
+        self.patrol.validate()
+
+    def _validate_timing(self) -> None:
+        lo, hi = TIMESTEP_RANGE
+        if not is_number(self.timestep) or not math.isfinite(self.timestep) or not lo <= self.timestep <= hi:
+            raise ConfigError(f"--timestep must be from {lo:g} to {hi:g} s, got {self.timestep!r}", key="timestep")
+        lo, hi = FPS_RANGE
+        if not is_number(self.fps) or not math.isfinite(self.fps) or not lo <= self.fps <= hi:
+            raise ConfigError(f"--fps must be a number of frames per second from {lo:g} to {hi:g}, "
+                              f"got {self.fps!r}", key="fps")
         steps = 1.0 / (self.fps * self.timestep)
         if abs(steps - round(steps)) > 1e-6:
-            raise ConfigError(f"1/fps must be a whole number of {self.timestep}s physics steps (fps {self.fps})")
-        self.camera.validate()
+            per_second = 1.0 / self.timestep
+            good = [f for f in (1, 2, 4, 5, 8, 10, 20, 25, 40, 50, 100, 200)
+                    if abs(per_second / f - round(per_second / f)) <= 1e-6 and lo <= f <= hi]
+            raise ConfigError(f"--fps {self.fps:g} is not a whole number of {self.timestep:g} s physics steps "
+                              f"per frame: choose an fps from {lo:g} to {hi:g} such as "
+                              f"{', '.join(map(str, good[:6]))}", key="fps")
 
     @property
     def steps_per_frame(self) -> int:
@@ -95,28 +167,16 @@ class SimConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SimConfig":
-        d = dict(d)
-        camera = CameraConfig(**d.pop("camera", {}))
-        patrol = dict(d.pop("patrol", {}))
-        if "pause_range" in patrol:
-            patrol["pause_range"] = tuple(patrol["pause_range"])
-        d["robots"] = tuple(int(r) for r in d.get("robots", ()))
-        return cls(camera=camera, patrol=PatrolConfig(**patrol), **d)
-
-
-def parse_robots(text: str) -> tuple:
-    """'1,2,3' -> (1, 2, 3), with a clear error for anything else."""
-    try:
-        robots = tuple(int(part) for part in text.split(",") if part.strip())
-    except ValueError:
-        raise ConfigError(f"robots must be a comma-separated list of ids 1-5, got {text!r}") from None
-    return robots
+    def from_dict(cls, d, where: str = "config") -> "SimConfig":
+        """The config of a manifest, strictly: every key present, none unknown, each of its
+        type; a :class:`common.errors.SchemaError` names the dotted key (``config.camera.widht``).
+        Ranges are :meth:`validate`'s."""
+        return dataclass_from_dict(cls, d, where)
 
 
 def parse_size(text: str) -> tuple:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise ConfigError(f"--size must look like 320x240, got {text!r}") from None
+        raise ConfigError(f"--size must look like 320x240, got {text!r}", key="camera.width") from None
     return w, h

@@ -5,63 +5,69 @@ Layout of a dataset directory (DESIGN.md, "File formats"):
 - ``manifest.json``: format version, seed, full config, per robot its area, file and the
   sha256 of the file and of its frames, versions of mujoco/numpy/opencv, GL backend and
   renderer string;
-- ``robot<i>.npz``: ``frames`` uint8 [N, 60, 80], ``poses`` float64 [N, 3] (x, y, yaw),
-  ``t`` float64 [N]; written with fixed zip timestamps so equal data gives equal bytes;
+- ``robot<i>.npz``: ``frames`` uint8 [N, *PREPROCESSED_SHAPE], ``poses`` float64 [N, 3]
+  (x, y, yaw), ``t`` float64 [N]; written with fixed zip timestamps so equal data gives
+  equal bytes;
 - ``robot<i>.mp4`` previews at render size, ``contact_sheet.png``, ``map.png``.
 
-A dataset is written into a hidden ``.<name>.partial-<pid>`` directory beside ``--out`` and
-renamed into place only when complete, so an interrupted run never leaves a directory that
-a reader takes for a dataset.
+A dataset is written into a hidden ``.<name>.partial-<pid>`` directory beside ``--out``
+(``common.files.StagedDirectory``) and renamed into place only when complete, so an
+interrupted run never leaves a directory that a reader takes for a dataset, and of two
+runs racing for one ``--out`` only the first is kept. ``--force`` replaces only an
+earlier dataset (``common.files.check_output_dir``), never a directory holding anything
+else. Every file goes through ``common.files``' atomic writer.
+
+Reading (:func:`open_dataset`) checks the manifest's whole schema first
+(:func:`validate_manifest`) and refuses robot files that are not regular files inside the
+dataset directory, so a hostile or damaged dataset gives one line, never a hang.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
-import io
 import json
 import os
 import queue as queue_mod
+import re
 import shutil
-import zipfile
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from sim.config import PREPROCESSED_SHAPE, ROBOT_AREAS, SimConfig
+from common import files
+from common.errors import InputError, OutputError, SchemaError
+from sim.areas import AREA_SPECS, area_of_robot, robots_text
+from sim.config import PREPROCESSED_SHAPE, ConfigError, SimConfig
+from sim.schema import describe, is_int, require_int, require_keys, require_list, require_number, require_object, \
+    require_str
 
+FORMAT = "robot-team-dataset"
 FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
 THUMBS_PER_ROBOT = 6
+MAX_MANIFEST_BYTES = 1 << 20
+
+MANIFEST_KEYS = ("format", "format_version", "seed", "frames", "fps", "render_size", "frame_shape", "robots",
+                 "versions", "gl", "config")
+ROBOT_ENTRY_KEYS = ("id", "area", "file", "sha256", "frames_sha256", "preview")
+# The files a dataset directory may hold: --force replaces a directory of these only.
+DATASET_FILE = re.compile(r"^(manifest\.json|contact_sheet\.png|map\.png|robot\d+\.(npz|mp4))$")
+_SHA256 = re.compile(r"^[0-9a-f]{64}$")
 
 
-class DatasetError(ValueError):
+class DatasetError(InputError):
     """A dataset is missing, corrupt, or of another format; the message says how to fix it."""
 
 
-# ------------------------------------------------------------------ deterministic files
+class DatasetSchemaError(DatasetError, SchemaError):
+    """A manifest with a missing, unknown or mistyped key (the message names the key)."""
 
 
-def write_npz(path: Path, arrays: dict) -> None:
-    """An uncompressed .npz with fixed zip timestamps: equal arrays give equal bytes
-    (numpy's savez stamps the current time into the archive)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as zf:
-        for name, array in arrays.items():
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(array), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, buf.getvalue())
-    os.replace(tmp, path)
-
-
-def write_json(path: Path, obj) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+# ------------------------------------------------------------------ files
 
 
 def sha256_file(path: Path) -> str:
@@ -76,6 +82,13 @@ def sha256_array(a: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
 
 
+def write_png(path: Path, img: np.ndarray) -> None:
+    ok, png = cv2.imencode(".png", img)
+    if not ok:
+        raise RuntimeError(f"OpenCV could not encode {path.name} as PNG")
+    files.write_bytes(path, png.tobytes())
+
+
 def versions() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -86,6 +99,106 @@ def versions() -> dict:
     except PackageNotFoundError:
         dm_control = "unknown"
     return {"mujoco": mujoco.__version__, "numpy": np.__version__, "opencv": cv2.__version__, "dm_control": dm_control}
+
+
+# ------------------------------------------------------------------ sizes against memory and disk
+
+FRAME_BYTES = int(np.prod(PREPROCESSED_SHAPE))   # one grey frame
+POSE_BYTES = 3 * 8 + 8                            # a pose and a time stamp, float64
+NPZ_OVERHEAD = 1024                               # zip and npy headers of one robot file
+PICTURES_BYTES = 4 << 20                          # contact sheet and map
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
+
+
+def available_memory() -> int | None:
+    """Bytes of memory a new allocation can get: MemAvailable (or free pages), capped by the
+    cgroup limit when there is one; None when unknown."""
+    avail = None
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError):
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            return None
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit != "max":
+            used = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+            avail = min(avail, max(0, int(limit) - used))
+    except (OSError, ValueError):
+        pass
+    return avail
+
+
+def free_disk(path) -> int | None:
+    """Free bytes on the disk that holds ``path`` (or its nearest existing parent)."""
+    p = Path(path).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        return shutil.disk_usage(p).free
+    except OSError:
+        return None
+
+
+def memory_needed(frames: int, n_robots: int, jobs: int) -> int:
+    """Peak memory of recording: every robot's frames and poses, and each process's npz
+    being assembled (about three copies of one robot's arrays)."""
+    per_frame = FRAME_BYTES * n_robots + POSE_BYTES * n_robots * jobs + 3 * (FRAME_BYTES + POSE_BYTES) * jobs
+    return frames * per_frame
+
+
+def disk_needed(config: SimConfig, previews: bool) -> tuple[int, int]:
+    """(bytes per frame, fixed bytes) of a dataset on disk."""
+    n = len(config.robots)
+    per_frame = n * (FRAME_BYTES + POSE_BYTES)
+    if previews:  # mp4v previews: about a tenth of a byte per pixel per frame
+        per_frame += n * config.camera.width * config.camera.height // 10
+    return per_frame, n * NPZ_OVERHEAD + PICTURES_BYTES
+
+
+def _check_memory(config: SimConfig, jobs: int, subject: str, fix: str) -> None:
+    """Refuse, naming ``subject`` (``--frames N``) and the largest number of frames that fits."""
+    avail = available_memory()
+    if avail is None:
+        return
+    per_frame = memory_needed(1, len(config.robots), jobs)
+    need = config.frames * per_frame
+    if need > avail:
+        raise DatasetError(f"{subject} needs about {_gib(need)} of memory for {len(config.robots)} robot(s) "
+                           f"but {_gib(avail)} is available: {fix} (at most {max(0, avail // per_frame)} "
+                           f"frames fit here)")
+
+
+def _check_disk(config: SimConfig, previews: bool, where, subject: str, fix: str) -> None:
+    free = free_disk(where)
+    if free is None:
+        return
+    per_frame, fixed = disk_needed(config, previews)
+    need = config.frames * per_frame + fixed
+    if need > free:
+        raise DatasetError(f"{subject} needs about {_gib(need)} of disk but {where} has {_gib(free)} free: "
+                           f"{fix} (at most {max(0, (free - fixed) // per_frame)} frames fit there)")
+
+
+def check_jobs(jobs) -> None:
+    if jobs is not None and (not is_int(jobs) or jobs < 1):
+        raise ConfigError(f"--jobs must be a positive whole number of processes, got {jobs!r}", key="jobs")
+
+
+def _resolve_jobs(jobs, n_robots: int) -> int:
+    check_jobs(jobs)
+    return default_jobs(n_robots) if jobs is None else min(jobs, n_robots)
 
 
 # ------------------------------------------------------------------ recording
@@ -138,7 +251,7 @@ def _record_robots(config_dict: dict, robot_ids, out_dir: str, previews: bool, r
         renderer = sim.renderer_name
         sim.close()
     for r in robot_ids:
-        write_npz(Path(out_dir) / f"robot{r}.npz", {"frames": frames[r], "poses": poses[r], "t": times})
+        files.write_npz(Path(out_dir) / f"robot{r}.npz", {"frames": frames[r], "poses": poses[r], "t": times})
     return {"thumbs": thumbs, "renderer": renderer, "gl": sim.gl_backend,
             "poses": {r: poses[r] for r in config.robots}}
 
@@ -155,8 +268,17 @@ def _worker(index, config_dict, robot_ids, out_dir, previews, q):
     try:
         result = _record_robots(config_dict, robot_ids, out_dir, previews, report)
         q.put(("done", result))
-    except BaseException as exc:  # reported to the parent, which prints one line
-        q.put(("error", f"{type(exc).__name__}: {exc}"))
+    except BaseException as exc:  # reported to the parent, which raises it as one line
+        q.put(("error", {"type": type(exc).__name__, "message": str(exc),
+                         "errno": getattr(exc, "errno", None), "input": isinstance(exc, InputError)}))
+
+
+def _raise_worker_error(err: dict):
+    if err["errno"] == errno.ENOSPC:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    if err["input"]:
+        raise DatasetError(err["message"])
+    raise RuntimeError(f"a recording process failed: {err['type']}: {err['message']}")
 
 
 def default_jobs(n_robots: int) -> int:
@@ -180,9 +302,9 @@ def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews
     from sim.gl import setup_gl
 
     config.validate()
-    setup_gl(config.camera.gl)  # before this process (or a worker) imports mujoco
     robots = list(config.robots)
-    jobs = default_jobs(len(robots)) if jobs is None else max(1, min(jobs, len(robots)))
+    jobs = _resolve_jobs(jobs, len(robots))
+    setup_gl(config.camera.gl)  # before this process (or a worker) imports mujoco
     total = config.frames * len(robots)
     bar = tqdm(total=total, desc=desc, unit="frame", disable=not progress, dynamic_ncols=True, leave=False)
     merged = {"thumbs": {}, "renderer": None, "gl": None, "poses": None}
@@ -232,7 +354,7 @@ def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews
                         merge(payload)
                         finished += 1
                     elif kind == "error":
-                        raise RuntimeError(payload)
+                        _raise_worker_error(payload)
             finally:
                 for p in procs:
                     if p.is_alive():
@@ -243,33 +365,55 @@ def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews
     return merged
 
 
+def check_out(out, force: bool = False) -> str:
+    """Whether ``out`` may receive a dataset: ``"new"`` or ``"own"`` (an earlier dataset that
+    ``force`` replaces). Raises :class:`OutputError` for anything else, touching nothing."""
+    out_text = os.fspath(out)
+    p = Path(out_text)
+    manifest = p / MANIFEST
+    if out_text and os.path.lexists(manifest):
+        try:
+            regular = stat.S_ISREG(os.stat(manifest).st_mode) and os.stat(manifest).st_size <= MAX_MANIFEST_BYTES
+        except OSError:
+            regular = False
+        if not regular:  # never read a FIFO or /dev/zero to find out whether it is a manifest
+            raise OutputError(f"--out {p} holds a {MANIFEST} that is not a dataset manifest: "
+                              f"it is left untouched; give a new directory for the dataset")
+    state = files.check_output_dir(out_text, marker=MANIFEST, fmt=FORMAT, what="dataset", replace=force)
+    if state == "own":
+        strays = sorted(e.name for e in p.iterdir() if not DATASET_FILE.match(e.name) or not e.is_file()
+                        or e.is_symlink())
+        if strays:
+            raise OutputError(f"--out {p} holds a dataset and other files ({', '.join(strays[:3])}"
+                              f"{', ...' if len(strays) > 3 else ''}): --force replaces only a dataset; "
+                              f"it is left untouched, move those files away or choose another --out")
+    return state
+
+
 def record(config: SimConfig, out: Path, jobs: int | None = None, force: bool = False,
            previews: bool = True, progress: bool = True) -> Path:
-    """Record a dataset into ``out`` atomically (see the module docstring)."""
+    """Record a dataset into ``out`` atomically (see the module docstring).
+
+    ``force`` replaces an earlier dataset at ``out`` (only a dataset: never ``.``, a parent
+    of it, ``/``, home, or a directory holding anything else). Sizes are checked against
+    memory and disk before any work."""
     config.validate()
+    jobs = _resolve_jobs(jobs, len(config.robots))
+    state = check_out(out, force)
     out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        if not force:
-            raise DatasetError(f"{out} already exists and is not empty: choose another --out or pass --force")
-    parent = out.resolve().parent
+    _check_memory(config, jobs, f"--frames {config.frames}", "record fewer --frames or fewer --robots")
+    _check_disk(config, previews, out.absolute().parent, f"--frames {config.frames} into --out {out}",
+                "record fewer --frames or choose an --out on a larger disk")
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = parent / f".{out.name}.partial-{os.getpid()}"
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir()
+        with files.StagedDirectory(out, replace=(state == "own")) as tmp:
+            result = generate(config, tmp, jobs=jobs, previews=previews, progress=progress, desc=f"dataset {out.name}")
+            write_sheet(tmp / "contact_sheet.png", config, result["thumbs"])
+            write_map(tmp / "map.png", config, result["poses"])
+            files.write_json(tmp / MANIFEST, make_manifest(config, tmp, result), indent=2)
     except OSError as exc:
-        raise DatasetError(f"cannot write to {out} ({exc.strerror}): choose a writable --out") from None
-    try:
-        result = generate(config, tmp, jobs=jobs, previews=previews, progress=progress, desc=f"dataset {out.name}")
-        write_sheet(tmp / "contact_sheet.png", config, result["thumbs"])
-        write_map(tmp / "map.png", config, result["poses"])
-        write_json(tmp / "manifest.json", make_manifest(config, tmp, result))
-        if out.exists():
-            shutil.rmtree(out) if out.is_dir() else out.unlink()
-        os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if exc.errno == errno.ENOSPC:
+            raise DatasetError(f"the disk of --out {out} is full (no space left on device): nothing was kept; "
+                               f"free some space or choose an --out on another disk") from None
         raise
     return out
 
@@ -280,10 +424,10 @@ def make_manifest(config: SimConfig, directory: Path, result: dict) -> dict:
         path = Path(directory) / f"robot{r}.npz"
         with np.load(path, allow_pickle=False) as z:
             frames_sha = sha256_array(z["frames"])
-        robots.append({"id": r, "area": ROBOT_AREAS[r], "file": path.name, "sha256": sha256_file(path),
+        robots.append({"id": r, "area": area_of_robot(r).name, "file": path.name, "sha256": sha256_file(path),
                        "frames_sha256": frames_sha, "preview": f"robot{r}.mp4"})
     return {
-        "format": "robot-team-dataset",
+        "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "seed": config.seed,
         "frames": config.frames,
@@ -300,10 +444,97 @@ def make_manifest(config: SimConfig, directory: Path, result: dict) -> dict:
 # ------------------------------------------------------------------ reading
 
 
+def _safe_name(value, where: str, suffix: str) -> str:
+    name = require_str(value, where)
+    if (not name or "/" in name or "\\" in name or "\0" in name or ".." in name
+            or (os.altsep and os.altsep in name) or name.startswith(".") or not name.endswith(suffix)):
+        raise SchemaError(f"{where} must be a plain {suffix} file name inside the dataset directory, got {name!r}")
+    return name
+
+
+def validate_manifest(manifest) -> SimConfig:
+    """Check a manifest's whole schema and its consistency; returns its (strict) config.
+
+    Raises :class:`DatasetError` for another format or version and :class:`SchemaError`
+    naming the dotted key (``robots[0].sha256``, ``config.camera.width``) otherwise."""
+    m = require_object(manifest, "the manifest")
+    if m.get("format") != FORMAT:
+        raise DatasetError(f"it is not a robot-team dataset manifest (format {describe(m.get('format'))}, "
+                           f"expected {FORMAT!r})")
+    if "format_version" not in m:
+        raise SchemaError("format_version is missing")
+    version = m["format_version"]
+    if not is_int(version):
+        raise SchemaError(f"format_version is {describe(version)}, but this program reads dataset format "
+                          f"version {FORMAT_VERSION} (a whole number)")
+    if version != FORMAT_VERSION:
+        raise DatasetError(f"it is dataset format version {version}, this program reads version {FORMAT_VERSION}")
+    require_keys(m, "", MANIFEST_KEYS)
+    require_int(m["seed"], "seed", minimum=0)
+    require_int(m["frames"], "frames", minimum=1)
+    require_number(m["fps"], "fps")
+    for key in ("render_size", "frame_shape"):
+        for i, v in enumerate(require_list(m[key], key, length=2)):
+            require_int(v, f"{key}[{i}]", minimum=1)
+    if m["frame_shape"] != list(PREPROCESSED_SHAPE):
+        raise SchemaError(f"frame_shape is {m['frame_shape']}, this program reads frames of {list(PREPROCESSED_SHAPE)}")
+    for k, v in require_object(m["versions"], "versions").items():
+        require_str(v, f"versions.{k}")
+    gl = require_object(m["gl"], "gl")
+    require_keys(gl, "gl", ("backend", "renderer"))
+    for k in ("backend", "renderer"):
+        if gl[k] is not None:
+            require_str(gl[k], f"gl.{k}")
+
+    entries = require_list(m["robots"], "robots")
+    if not entries:
+        raise SchemaError("robots is empty: a dataset holds at least one robot")
+    ids, names = [], set()
+    for i, entry in enumerate(entries):
+        where = f"robots[{i}]"
+        require_object(entry, where)
+        require_keys(entry, where, ROBOT_ENTRY_KEYS)
+        rid = require_int(entry["id"], f"{where}.id")
+        try:
+            spec = area_of_robot(rid)
+        except KeyError:
+            raise SchemaError(f"{where}.id {rid} is not a robot of the campus (robots are {robots_text()})") from None
+        if rid in ids:
+            raise SchemaError(f"{where}.id: robot {rid} is listed twice in robots")
+        ids.append(rid)
+        if require_str(entry["area"], f"{where}.area") != spec.name:
+            raise SchemaError(f"{where}.area is {entry['area']!r}, but robot {rid} patrols {spec.name!r}")
+        name = _safe_name(entry["file"], f"{where}.file", ".npz")
+        if name in names:
+            raise SchemaError(f"{where}.file {name!r} is the file of two robots")
+        names.add(name)
+        _safe_name(entry["preview"], f"{where}.preview", ".mp4")
+        for key in ("sha256", "frames_sha256"):
+            if not _SHA256.match(require_str(entry[key], f"{where}.{key}")):
+                raise SchemaError(f"{where}.{key} must be 64 lowercase hex digits, got {describe(entry[key])}")
+
+    config = SimConfig.from_dict(m["config"], "config")
+    try:
+        config.validate()
+    except ConfigError as exc:
+        raise SchemaError(f"config.{exc.key or '?'} is out of range ({exc})") from None
+    for key, value in (("seed", config.seed), ("frames", config.frames), ("fps", config.fps)):
+        if m[key] != value:
+            raise SchemaError(f"{key} is {m[key]!r} but config.{key} is {value!r}: the manifest was edited")
+    if m["render_size"] != [config.camera.width, config.camera.height]:
+        raise SchemaError(f"render_size is {m['render_size']} but config.camera is "
+                          f"{config.camera.width}x{config.camera.height}: the manifest was edited")
+    if ids != list(config.robots):
+        raise SchemaError(f"robots holds robots {ids} but config.robots is {list(config.robots)}: "
+                          f"the manifest was edited")
+    return config
+
+
 @dataclass
 class Dataset:
     path: Path
     manifest: dict
+    _config: SimConfig | None = field(default=None, repr=False)
     _loaded: dict = field(default_factory=dict, repr=False)  # robot -> checked arrays
 
     @property
@@ -316,10 +547,9 @@ class Dataset:
 
     @property
     def config(self) -> SimConfig:
-        return SimConfig.from_dict(self.manifest["config"])
-
-    def area(self, robot: int) -> str:
-        return self._entry(robot)["area"]
+        if self._config is None:
+            self._config = validate_manifest(self.manifest)
+        return self._config
 
     def _entry(self, robot: int) -> dict:
         for r in self.manifest["robots"]:
@@ -327,16 +557,36 @@ class Dataset:
                 return r
         raise DatasetError(f"robot {robot} is not in dataset {self.path} (it has robots {self.robots})")
 
+    def file(self, robot: int) -> Path:
+        """The path of ``robot``'s npz, checked to be a regular file inside the dataset (a
+        symlink is followed only to a file in the dataset directory): never a device, a FIFO
+        or a directory, whose reading could hang."""
+        path = self.path / self._entry(robot)["file"]
+        try:
+            if path.is_symlink():
+                target = path.resolve()
+                root = self.path.resolve()
+                if root not in target.parents:
+                    raise DatasetError(f"{path} is a symbolic link to {target}, outside the dataset: "
+                                       f"replace it with the file itself, or regenerate the dataset")
+            mode = os.stat(path).st_mode
+        except FileNotFoundError:
+            raise DatasetError(f"{path} is missing: regenerate the dataset with 'robot-team dataset'") from None
+        except OSError as exc:
+            raise DatasetError(f"{path} cannot be read ({exc.strerror}): regenerate the dataset") from None
+        if not stat.S_ISREG(mode):
+            raise DatasetError(f"{path} is not a regular file (a device, pipe or directory): "
+                               f"regenerate the dataset with 'robot-team dataset'")
+        return path
+
     def load(self, robot: int, check: bool = True) -> dict:
-        """``frames`` uint8 [N, 60, 80], ``poses`` [N, 3], ``t`` [N] of one robot.
+        """``frames`` uint8 [N, *PREPROCESSED_SHAPE], ``poses`` [N, 3], ``t`` [N] of one robot.
 
         Checked loads are kept: a sweep replays the same streams in many runs."""
         if check and robot in self._loaded:
             return self._loaded[robot]
         entry = self._entry(robot)
-        path = self.path / entry["file"]
-        if not path.exists():
-            raise DatasetError(f"{path} is missing: regenerate the dataset with 'robot-team dataset'")
+        path = self.file(robot)
         if check and sha256_file(path) != entry["sha256"]:
             raise DatasetError(f"{path} does not match its manifest checksum (corrupt or edited): "
                                f"regenerate it, or run 'robot-team verify {self.path}'")
@@ -346,60 +596,98 @@ class Dataset:
         except Exception as exc:
             raise DatasetError(f"{path} cannot be read ({type(exc).__name__}: {exc}): regenerate the dataset") from None
         n = self.frames
-        if data["frames"].shape != (n, *PREPROCESSED_SHAPE) or data["frames"].dtype != np.uint8:
+        expected = (n, *PREPROCESSED_SHAPE)
+        if data["frames"].shape != expected or data["frames"].dtype != np.uint8:
             raise DatasetError(f"{path}: frames have shape {data['frames'].shape} {data['frames'].dtype}, "
-                               f"expected ({n}, 60, 80) uint8")
+                               f"expected {expected} uint8: regenerate the dataset")
+        if data["poses"].shape != (n, 3) or data["t"].shape != (n,):
+            raise DatasetError(f"{path}: poses {data['poses'].shape} or times {data['t'].shape} do not match "
+                               f"{n} frames: regenerate the dataset")
         if check:
             self._loaded[robot] = data
         return data
 
 
 def open_dataset(path) -> Dataset:
+    """A dataset whose manifest has been checked whole (:func:`validate_manifest`)."""
     path = Path(path)
-    manifest_path = path / "manifest.json"
+    manifest_path = path / MANIFEST
     if not path.is_dir():
         raise DatasetError(f"no dataset at {path}: record one with 'robot-team dataset --out {path}'")
     if not manifest_path.exists():
-        raise DatasetError(f"{path} has no manifest.json (not a dataset, or an interrupted one): record it again")
+        raise DatasetError(f"{path} has no {MANIFEST} (not a dataset, or an interrupted one): record it again")
+    st = os.stat(manifest_path)
+    if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_MANIFEST_BYTES:
+        raise DatasetError(f"{manifest_path} is not a manifest (not a regular file, or over "
+                           f"{MAX_MANIFEST_BYTES >> 20} MiB): record the dataset again")
     try:
         manifest = json.loads(manifest_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DatasetError(f"{manifest_path} is not valid JSON ({exc}): record the dataset again") from None
-    if manifest.get("format") != "robot-team-dataset" or "format_version" not in manifest:
-        raise DatasetError(f"{manifest_path} is not a robot-team dataset manifest")
-    if manifest["format_version"] != FORMAT_VERSION:
-        raise DatasetError(f"{path} is dataset format version {manifest['format_version']}, this program reads "
-                           f"version {FORMAT_VERSION}: regenerate it with this version's 'robot-team dataset'")
-    return Dataset(path, manifest)
+    try:
+        config = validate_manifest(manifest)
+    except SchemaError as exc:
+        raise DatasetSchemaError(f"{manifest_path}: {exc}: record the dataset again with "
+                                 f"'robot-team dataset'") from None
+    except DatasetError as exc:
+        raise DatasetError(f"{manifest_path}: {exc}: regenerate it with this version's 'robot-team dataset'") from None
+    return Dataset(path, manifest, config)
 
 
 def verify(path, jobs: int | None = None, progress: bool = True) -> list[str]:
-    """Regenerate a dataset from its manifest; the problems found, one line per robot."""
+    """Regenerate a dataset from its manifest; the problems found, one line per robot.
+
+    Every message names the dataset's own files (never the temporary regeneration)."""
     import tempfile
 
+    check_jobs(jobs)
     ds = open_dataset(path)
     config = ds.config
-    problems = []
+    problems, present = [], []
+    for r in ds.robots:
+        try:
+            ds.file(r)
+            present.append(r)
+        except DatasetError as exc:
+            problems.append(f"robot{r}: {exc}")
+    if not present:
+        return problems
+    jobs_used = _resolve_jobs(jobs, len(config.robots))
+    subject = f"verifying {ds.path} ({config.frames} frames)"
+    _check_memory(config, jobs_used, subject, "verify it on a machine with more memory")
+    tmp_root = Path(tempfile.gettempdir())
+    _check_disk(config, False, tmp_root, subject, "free some space there or point TMPDIR at a larger disk")
     with tempfile.TemporaryDirectory(prefix="robot-team-verify-") as tmp:
-        generate(config, Path(tmp), jobs=jobs, previews=False, progress=progress, desc="verify")
-        for r in ds.robots:
-            with np.load(Path(tmp) / f"robot{r}.npz", allow_pickle=False) as z:
+        try:
+            generate(config, Path(tmp), jobs=jobs, previews=False, progress=progress, desc="verify")
+        except OSError as exc:
+            if exc.errno == errno.ENOSPC:
+                raise DatasetError(f"the temporary disk {tmp_root} filled up while regenerating {ds.path}: "
+                                   f"free some space there or point TMPDIR at a larger disk") from None
+            raise
+        except (ConfigError, DatasetError) as exc:
+            raise DatasetError(f"{ds.path} cannot be regenerated: {exc}") from None
+        for r in present:
+            stored_path = ds.path / ds._entry(r)["file"]
+            fresh_path = Path(tmp) / f"robot{r}.npz"
+            if not fresh_path.exists():
+                problems.append(f"robot{r}: {ds.path} lists robot {r}, which its config does not record")
+                continue
+            with np.load(fresh_path, allow_pickle=False) as z:
                 fresh = {k: z[k] for k in ("frames", "poses", "t")}
             try:
                 stored = ds.load(r, check=False)
             except DatasetError as exc:
                 problems.append(f"robot{r}: {exc}")
                 continue
-            if stored["frames"].shape != fresh["frames"].shape:
-                problems.append(f"robot{r}: frames shape {stored['frames'].shape} differs from regenerated {fresh['frames'].shape}")
-                continue
             bad = np.flatnonzero(np.any(stored["frames"] != fresh["frames"], axis=(1, 2)))
             if len(bad):
-                problems.append(f"robot{r}: stream differs from its regeneration in {len(bad)} frame(s), first frame {bad[0]}")
+                problems.append(f"robot{r}: {stored_path} differs from its regeneration in {len(bad)} frame(s), "
+                                f"first frame {bad[0]}")
             elif not (np.array_equal(stored["poses"], fresh["poses"]) and np.array_equal(stored["t"], fresh["t"])):
-                problems.append(f"robot{r}: poses or times differ from their regeneration")
-            elif sha256_file(ds.path / f"robot{r}.npz") != ds._entry(r)["sha256"]:
-                problems.append(f"robot{r}: robot{r}.npz differs from its manifest checksum")
+                problems.append(f"robot{r}: {stored_path}: poses or times differ from their regeneration")
+            elif sha256_file(stored_path) != ds._entry(r)["sha256"]:
+                problems.append(f"robot{r}: {stored_path} differs from its manifest checksum")
     return problems
 
 
@@ -418,19 +706,16 @@ def write_sheet(path: Path, config: SimConfig, thumbs: dict) -> None:
             cells.append(img)
         label = np.full((th, 150, 3), 255, np.uint8)
         cv2.putText(label, f"robot {r}", (8, 60), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.putText(label, ROBOT_AREAS[r], (8, 85), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (60, 60, 60), 1, cv2.LINE_AA)
+        cv2.putText(label, area_of_robot(r).name, (8, 85), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (60, 60, 60), 1, cv2.LINE_AA)
         rows.append(np.hstack([label, *cells]))
     width = max(r.shape[1] for r in rows)
     rows = [np.pad(r, ((0, 4), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
-    cv2.imwrite(str(path), np.vstack(rows))
-
-
-ROBOT_COLOURS_BGR = {1: (200, 80, 30), 2: (40, 160, 40), 3: (30, 30, 210), 4: (180, 40, 170), 5: (20, 150, 220)}
+    write_png(path, np.vstack(rows))
 
 
 def write_map(path: Path, config: SimConfig, poses: dict) -> None:
     """Top-down schematic of the campus: areas, each route and the driven trajectory."""
-    from sim.world import AREA_ORIGINS, AREAS
+    from sim.world import area_class
 
     scale = 9  # px per metre
     x0, y0, x1, y1 = -12.0, -6.0, 92.0, 56.0
@@ -440,17 +725,17 @@ def write_map(path: Path, config: SimConfig, poses: dict) -> None:
     def px(x, y):
         return int((x - x0) * scale), int((y1 - y) * scale)
 
-    shades = {"corridor_a": (225, 225, 225), "corridor_b": (150, 120, 110), "passageway": (175, 175, 175),
-              "car_park": (95, 95, 95), "road": (80, 80, 80)}
-    for name, cls in AREAS.items():
-        ox, oy = AREA_ORIGINS[name]
-        cv2.rectangle(img, px(ox, oy + cls.width / 2), px(ox + cls.length, oy - cls.width / 2), shades[name], -1)
+    for spec in AREA_SPECS:
+        cls = area_class(spec.name)
+        ox, oy = spec.origin
+        cv2.rectangle(img, px(ox, oy + cls.width / 2), px(ox + cls.length, oy - cls.width / 2), spec.shade_bgr, -1)
         cv2.rectangle(img, px(ox, oy + cls.width / 2), px(ox + cls.length, oy - cls.width / 2), (40, 40, 40), 1)
-        cv2.putText(img, name, px(ox + 0.5, oy + cls.width / 2 + 0.6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, spec.name, px(ox + 0.5, oy + cls.width / 2 + 0.6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0),
+                    1, cv2.LINE_AA)
     for r in config.robots:
-        colour = ROBOT_COLOURS_BGR[r]
-        cls = AREAS[ROBOT_AREAS[r]]
-        route = cls.make_route() + np.asarray(AREA_ORIGINS[cls.name])
+        spec = area_of_robot(r)
+        colour = spec.colour_bgr
+        route = area_class(spec.name).make_route() + np.asarray(spec.origin)
         pts = np.array([px(x, y) for x, y in np.vstack([route, route[:1]])], np.int32)
         cv2.polylines(img, [pts], False, (255, 255, 255), 1, cv2.LINE_AA)
         traj = poses[r][:, :2]
@@ -461,4 +746,4 @@ def write_map(path: Path, config: SimConfig, poses: dict) -> None:
                     cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
     cv2.putText(img, "white: route   colour: driven trajectory   dot: start", (10, h - 10),
                 cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.imwrite(str(path), img)
+    write_png(path, img)

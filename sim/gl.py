@@ -13,6 +13,8 @@ import ctypes.util
 import os
 import sys
 
+from common.errors import InputError
+
 # Debian packages that provide each backend (see the README's set-up).
 REQUIRED = {
     "egl": (("EGL", "libEGL.so.1"), ("OpenGL", "libOpenGL.so.0")),
@@ -24,8 +26,8 @@ PACKAGES = {
 }
 
 
-class GLUnavailable(RuntimeError):
-    """The GL libraries of the chosen backend are not installed."""
+class GLUnavailable(InputError):
+    """The GL libraries of the chosen backend are not installed (or the backend is unknown)."""
 
 
 def _loadable(name: str, soname: str) -> bool:
@@ -49,7 +51,7 @@ def setup_gl(backend: str | None = None) -> str:
     """
     backend = (backend or os.environ.get("MUJOCO_GL") or "egl").lower()
     if backend not in REQUIRED:
-        raise GLUnavailable(f"unknown GL backend {backend!r}: use egl or osmesa")
+        raise GLUnavailable(f"unknown GL backend {backend!r} (--gl or $MUJOCO_GL): use egl or osmesa")
     if "mujoco" in sys.modules and os.environ.get("MUJOCO_GL", "").lower() != backend:
         raise GLUnavailable(f"mujoco was imported before the GL backend {backend!r} was selected")
     missing = missing_libraries(backend)

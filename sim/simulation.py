@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sim.config import PREPROCESSED_SHAPE, ROBOT_AREAS, SimConfig
+from sim.areas import ROBOT_IDS, area_of_robot
+from sim.config import PREPROCESSED_SHAPE, SimConfig
 from sim.gl import renderer_string, setup_gl
 from sim.patrol import PurePursuit
 
@@ -30,7 +31,7 @@ class Frame:
 
 
 def preprocess(rgb: np.ndarray) -> np.ndarray:
-    """RGB (H, W, 3) uint8 -> grey (60, 80) uint8, area-averaged as the design specifies."""
+    """RGB (H, W, 3) uint8 -> grey PREPROCESSED_SHAPE uint8, area-averaged as the design specifies."""
     grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
     h, w = PREPROCESSED_SHAPE
     return cv2.resize(grey, (w, h), interpolation=cv2.INTER_AREA)
@@ -44,9 +45,9 @@ def to_float(frames: np.ndarray) -> np.ndarray:
 
 def simulation_streams(config: SimConfig) -> dict:
     """The generators of a run: 'campus' and one per robot id (1-5, whether simulated or not)."""
-    children = config.seed_sequence().spawn(1 + len(ROBOT_AREAS))
+    children = config.seed_sequence().spawn(1 + len(ROBOT_IDS))  # ROBOT_IDS are 1..n (sim.areas)
     streams = {"campus": np.random.default_rng(children[0])}
-    for robot_id in ROBOT_AREAS:
+    for robot_id in ROBOT_IDS:
         streams[robot_id] = np.random.default_rng(children[robot_id])
     return streams
 
@@ -67,7 +68,7 @@ class CampusSim:
         self.gl_backend = setup_gl(config.camera.gl)
         import mujoco
 
-        from sim.world import AREA_GROUPS, Campus, Robot
+        from sim.world import Campus, Robot
 
         self._mujoco = mujoco
         streams = simulation_streams(config)
@@ -75,7 +76,7 @@ class CampusSim:
         self.model = self.campus.compile()
         self.data = mujoco.MjData(self.model)
         self.robot_ids = tuple(config.robots)       # recorded
-        self.driven_ids = tuple(ROBOT_AREAS)        # all five drive, see Campus
+        self.driven_ids = ROBOT_IDS                 # all five drive, see Campus
         self._qpos = {}
         self._chassis = {}
         self._act = {}
@@ -103,7 +104,7 @@ class CampusSim:
             for rid in self.render_ids:
                 opt = mujoco.MjvOption()
                 opt.geomgroup[:] = 0
-                opt.geomgroup[AREA_GROUPS[ROBOT_AREAS[rid]]] = 1
+                opt.geomgroup[area_of_robot(rid).group] = 1
                 self.scene_options[rid] = opt
             self.renderer_name = renderer_string()
         self.tick = 0
@@ -140,7 +141,7 @@ class CampusSim:
             if rid in self.render_ids:
                 self.renderer.update_scene(self.data, camera=f"robot{rid}/eye", scene_option=self.scene_options[rid])
                 rgb = self.renderer.render().copy()
-            frames.append(Frame(rid, ROBOT_AREAS[rid], self.time, self.pose(rid), rgb))
+            frames.append(Frame(rid, area_of_robot(rid).name, self.time, self.pose(rid), rgb))
         return frames
 
     def advance(self) -> None:

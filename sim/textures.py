@@ -16,6 +16,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from common.files import write_bytes
+
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 TEXTURE_SEED = 20120601  # fixed: textures are part of the world, not of a run
 
@@ -223,7 +225,7 @@ def write_textures(directory: Path = ASSETS_DIR) -> list[Path]:
     paths = []
     for name, png in render_textures().items():
         path = directory / f"{name}.png"
-        path.write_bytes(png)
+        write_bytes(path, png)
         paths.append(path)
     return paths
 

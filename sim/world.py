@@ -2,7 +2,9 @@
 
 Each part is a small Python object owning its ``mjcf.RootElement`` (dm_control's PyMJCF);
 attaching prefixes every name with the part's model name (``robot1/eye``,
-``car_park/car_3``), so nothing collides and adding an area is one class and one line.
+``car_park/car_3``), so nothing collides. Adding an area is one ``Area`` subclass here
+(it registers itself under its ``name``) and one ``AreaSpec`` line in :mod:`sim.areas`
+(its robot, origin on the campus, render group and map colours).
 
 Coordinates: every area is built in its own frame, x along its length from 0, y across
 it centred on 0, the floor's top at z = 0; the campus places each frame at an origin.
@@ -18,16 +20,16 @@ import math
 import numpy as np
 from dm_control import mjcf
 
-from sim.config import ROBOT_AREAS, CameraConfig, SimConfig
+from sim.areas import AREA_SPECS, HIDDEN_GROUP, area_by_name, area_of_robot
+from sim.config import CameraConfig, SimConfig
 from sim.textures import texture_path
 
 VISUAL = dict(contype=0, conaffinity=0)   # seen, never touched
-HIDDEN_GROUP = 3                         # geoms in this group are not rendered
-# Each area's geoms (and its robot's) are in a geom group of their own, and a camera draws
-# only its own area's group. The areas are walled off from one another (buildings, walls,
-# hedges, tree lines), so this is culling, not a change of what a camera could see; on a
-# software renderer the cost of a render is mostly per geom, so it saves about 5x.
-AREA_GROUPS = {"corridor_a": 0, "corridor_b": 1, "passageway": 2, "car_park": 4, "road": 5}
+# Each area's geoms (and its robot's) are in a geom group of their own (AreaSpec.group),
+# and a camera draws only its own area's group. The areas are walled off from one another
+# (buildings, walls, hedges, tree lines), so this is culling, not a change of what a camera
+# could see; on a software renderer the cost of a render is mostly per geom, so it saves
+# about 5x. HIDDEN_GROUP (sim.areas) holds the invisible collision plane.
 
 
 def _texture(model: mjcf.RootElement, name: str, repeat=(1, 1), uniform=False, emission=0.0, rgba=None,
@@ -117,12 +119,26 @@ class Robot:
 # --------------------------------------------------------------------------- areas
 
 
+AREA_CLASSES: dict = {}  # area name -> its Area subclass, filled as the classes are defined
+
+
 class Area:
-    """One patrolled area: its geometry, landmarks and closed patrol route (local frame)."""
+    """One patrolled area: its geometry, landmarks and closed patrol route (local frame).
+
+    A subclass that sets its own ``name`` registers itself in ``AREA_CLASSES`` under it;
+    that name's ``AreaSpec`` (sim.areas) places it on the campus."""
 
     name = "area"
     length = 30.0
     width = 3.0
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "name" in cls.__dict__:  # a concrete area (Corridor, say, is only a shared base)
+            if cls.name in AREA_CLASSES:
+                raise TypeError(f"two Area classes are named {cls.name!r}: "
+                                f"{AREA_CLASSES[cls.name].__name__} and {cls.__name__}")
+            AREA_CLASSES[cls.name] = cls
 
     def __init__(self, rng: np.random.Generator):
         self.mjcf_model = mjcf.RootElement(model=self.name)
@@ -131,7 +147,7 @@ class Area:
         # Grass to the horizon around every area (seen beyond the outdoor areas' edges).
         lawn = _texture(self.mjcf_model, "grass", repeat=(0.25, 0.25), uniform=True, material="lawn")
         _box(self.mjcf_model.worldbody, "lawn", (self.length / 2, 0, -0.03), (150, 150, 0.01), lawn)
-        set_group(self.mjcf_model, AREA_GROUPS[self.name])
+        set_group(self.mjcf_model, area_by_name(self.name).group)
 
     @property
     def bounds(self):
@@ -360,16 +376,13 @@ class Road(Area):
         _box(body, "hedge_far", (L + 1.0, 0, 1.2), (0.6, W / 2, 1.2), leaves)
 
 
-AREAS = {cls.name: cls for cls in (CorridorA, CorridorB, Passageway, CarPark, Road)}
-
-# Where each area's frame sits on the campus (x, y) and its yaw (degrees).
-AREA_ORIGINS = {
-    "corridor_a": (0.0, 0.0),
-    "corridor_b": (0.0, 8.0),
-    "passageway": (-5.0, 20.0),
-    "car_park": (0.0, 40.0),
-    "road": (38.0, 38.0),
-}
+def area_class(name: str) -> type:
+    """The Area subclass registered under ``name``."""
+    try:
+        return AREA_CLASSES[name]
+    except KeyError:
+        raise KeyError(f"no Area class is named {name!r} (an AreaSpec without its class?): "
+                       f"classes are {', '.join(AREA_CLASSES)}") from None
 
 
 # --------------------------------------------------------------------------- campus
@@ -417,18 +430,18 @@ class Campus:
                         rgba=[0, 0, 0, 0], friction=[1.0, 0.01, 0.001])
 
         self.areas = {}
-        for area_rng_index, (name, cls) in enumerate(AREAS.items()):
+        for spec in AREA_SPECS:
             # Each area draws from its own stream, so one area's randomness never shifts another's.
-            area = cls(np.random.default_rng(rng.integers(2**63)))
+            area = area_class(spec.name)(np.random.default_rng(rng.integers(2**63)))
             frame = m.attach(area.mjcf_model)
-            frame.pos = [*AREA_ORIGINS[name], 0.0]
-            self.areas[name] = area
+            frame.pos = [*spec.origin, 0.0]
+            self.areas[spec.name] = area
 
         self.robots = {}
-        for robot_id in ROBOT_AREAS:
-            robot = Robot(robot_id, cam)
-            area = self.areas[area_of(robot_id)]
-            set_group(robot.mjcf_model, AREA_GROUPS[area.name])
+        for spec in AREA_SPECS:
+            robot = Robot(spec.robot, cam)
+            area = self.areas[spec.name]
+            set_group(robot.mjcf_model, spec.group)
             start = self.to_world(area.name, area.route[0])
             nxt = self.to_world(area.name, area.route[1])
             yaw = math.degrees(math.atan2(nxt[1] - start[1], nxt[0] - start[0]))
@@ -436,18 +449,19 @@ class Campus:
             frame.pos = [start[0], start[1], Robot.wheel_radius + 0.002]
             frame.euler = [0, 0, yaw]
             frame.add("freejoint", name="base")
-            self.robots[robot_id] = robot
+            self.robots[spec.robot] = robot
 
     def to_world(self, area_name: str, points) -> np.ndarray:
-        return np.asarray(points, dtype=np.float64) + np.asarray(AREA_ORIGINS[area_name])
+        return np.asarray(points, dtype=np.float64) + np.asarray(area_by_name(area_name).origin)
 
     def route(self, robot_id: int) -> np.ndarray:
-        area = self.areas[area_of(robot_id)]
+        area = self.areas[area_of_robot(robot_id).name]
         return self.to_world(area.name, area.route)
 
     def bounds(self, robot_id: int):
-        area = self.areas[area_of(robot_id)]
-        ox, oy = AREA_ORIGINS[area.name]
+        spec = area_of_robot(robot_id)
+        area = self.areas[spec.name]
+        ox, oy = spec.origin
         x0, x1, y0, y1 = area.bounds
         return (x0 + ox, x1 + ox, y0 + oy, y1 + oy)
 
@@ -463,6 +477,3 @@ def set_group(model: mjcf.RootElement, group: int) -> None:
     for geom in model.find_all("geom"):
         geom.group = group
 
-
-def area_of(robot_id: int) -> str:
-    return ROBOT_AREAS[robot_id]

@@ -1,0 +1,12 @@
+"""The team: Algorithm 2 of the paper, and what a robot needs to run it.
+
+- ``team.team``: ``Robot``, ``Team``, ``TeamConfig`` (its ``gng`` a ``memory.GNGParams``),
+  ``TeamObserver`` (what measurements plug into), the share measures;
+- ``team.messages``: keyframe messages (plain data) and the in-process bus;
+- ``team.sources``: where frames come from (a recorded dataset, the live simulation).
+
+Above it, and never imported by it: ``team.experiments`` (runs, sweeps, observers that
+measure, fits, statistics, plots, the report) and, on top, the command line
+(``team.cli`` with ``team.commands``). Imports run one way:
+cli -> commands -> experiments -> team -> {memory, sim} -> common.
+"""

@@ -1,95 +1,25 @@
 """``robot-team``: the command line of the project (also ``python -m team``).
 
-Every command turns bad input into one line on stderr naming the problem and the fix,
-and a non-zero exit; never a traceback.
+On top of everything: it imports each command module, and nothing imports it. Bad input
+(the project's own :class:`common.errors.InputError`, or an ``OSError`` on a path the
+user gave) is printed as one line naming the problem and the fix, exit 2; anything else
+is a bug and shows its traceback, exit 1.
 """
 
-from __future__ import annotations
-
-import argparse
 import os
-import signal
-import sys
-from pathlib import Path
 
-# One BLAS thread per process: the GNG's matrix-vector products are small, and
-# multi-threaded OpenBLAS stalls badly when the sweep's processes share the cores.
+# One BLAS thread per process, before numpy loads: the GNG's matrix-vector products are
+# small, and multi-threaded OpenBLAS stalls badly when the sweep's processes share the cores.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import argparse  # noqa: E402
+import errno  # noqa: E402
+import signal  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-class UsageError(Exception):
-    """Bad input: printed as one line, exit code 2."""
-
-
-def _positive_int(name):
-    def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
-        if value <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {value}")
-        return value
-    return parse
-
-
-def _int_list(name):
-    def parse(text):
-        try:
-            values = [int(v) for v in text.split(",") if v.strip()]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a comma-separated list of whole numbers, got {text!r}") from None
-        if not values:
-            raise argparse.ArgumentTypeError(f"{name} is empty: give at least one value, e.g. 1,2,3")
-        return values
-    return parse
-
-
-# ------------------------------------------------------------------ sim commands
-
-
-def _sim_config(args):
-    from sim.config import CameraConfig, SimConfig, parse_size
-
-    w, h = parse_size(args.size)
-    camera = CameraConfig(width=w, height=h, gl=args.gl, shadows=args.shadows, multisample=args.multisample)
-    config = SimConfig(seed=args.seed, robots=tuple(args.robots), frames=args.frames, fps=args.fps, camera=camera)
-    config.validate()
-    return config
-
-
-def cmd_dataset(args) -> int:
-    from sim.dataset import record
-
-    config = _sim_config(args)
-    out = record(config, Path(args.out), jobs=args.jobs, force=args.force, progress=not args.quiet)
-    print(f"dataset written to {out}: {config.frames} frames x {len(config.robots)} robots "
-          f"(look at {out / 'contact_sheet.png'} and {out / 'map.png'})")
-    return 0
-
-
-def cmd_verify(args) -> int:
-    from sim.dataset import verify
-
-    problems = verify(Path(args.dir), jobs=args.jobs, progress=not args.quiet)
-    if problems:
-        for line in problems:
-            print(line, file=sys.stderr)
-        print(f"verify failed: {len(problems)} robot stream(s) differ from their regeneration", file=sys.stderr)
-        return 1
-    print(f"{args.dir}: every robot's frames are identical to a fresh regeneration from the manifest")
-    return 0
-
-
-def add_sim_options(p, frames_default=2500):
-    p.add_argument("--seed", type=int, default=0, help="run seed: derives every random stream (default 0)")
-    p.add_argument("--frames", type=int, default=frames_default, help=f"frames per robot (default {frames_default})")
-    p.add_argument("--robots", type=_int_list("--robots"), default=[1, 2, 3, 4, 5], help="robot ids, e.g. 1,2,3 (default all five)")
-    p.add_argument("--size", default="320x240", help="render size WxH before preprocessing to 80x60 (default 320x240)")
-    p.add_argument("--fps", type=float, default=10.0, help="frames per second of simulated time (default 10)")
-    p.add_argument("--gl", default="egl", choices=["egl", "osmesa"], help="headless GL backend (default egl)")
-    p.add_argument("--shadows", action="store_true", help="render shadows (25-30x slower on a software renderer)")
-    p.add_argument("--multisample", action="store_true", help="multisampled rendering (slower)")
+from common.errors import InputError  # noqa: E402
+from team.commands import data, experiments, learn  # noqa: E402
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -103,55 +33,62 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="robot-team", description=(
         "A team of simulated wheeled robots building and sharing Growing Neural Gas visual memories "
         "(Grech et al., Robot Teams: Sharing Visual Memories)."))
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    p = sub.add_parser("dataset", help="record the headless patrol into a dataset directory")
-    p.add_argument("--out", required=True, help="dataset directory to create")
-    add_sim_options(p)
-    p.add_argument("--jobs", type=_positive_int("--jobs"), default=None, help="processes to render with (default: up to 2)")
-    p.add_argument("--force", action="store_true", help="replace an existing --out")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_dataset)
-
-    p = sub.add_parser("verify", help="regenerate a dataset from its manifest and compare")
-    p.add_argument("dir", help="dataset directory")
-    p.add_argument("--jobs", type=_positive_int("--jobs"), default=None)
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=cmd_verify)
-
-    try:
-        from team import commands
-    except ImportError:  # the team commands are optional while the package grows
-        commands = None
-    if commands is not None:
-        commands.add_commands(sub)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    data.add_commands(sub)
+    learn.add_commands(sub)
+    experiments.add_commands(sub)
     return parser
 
 
-def known_errors() -> tuple:
-    from sim.config import ConfigError
-    from sim.dataset import DatasetError
-    from sim.gl import GLUnavailable
+def _user_paths(args) -> list[Path]:
+    paths = []
+    for name in getattr(args, "paths", ()):
+        value = getattr(args, name, None)
+        if value:
+            paths.append(Path(value).resolve())
+    return paths
 
-    return (UsageError, ConfigError, DatasetError, GLUnavailable, ValueError, FloatingPointError, OSError)
+
+def _on_user_path(exc: OSError, args) -> bool:
+    """Whether an OSError concerns a path the user gave (or one inside it)."""
+    for name in (exc.filename, exc.filename2):
+        if not name:
+            continue
+        p = Path(os.fsdecode(name)).resolve()
+        if any(p == u or u in p.parents or (p.parent == u.parent and p.name.startswith(f".{u.name}."))
+               for u in _user_paths(args)):
+            return True
+    return False
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
 
-    def terminate(signum, frame):  # SIGTERM cleans up like Ctrl-C: no half-written output
+    def terminate(signum, frame):  # SIGTERM stops like Ctrl-C: outputs are whole or absent
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, terminate)
+    prog = f"robot-team {args.command}"
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
-        print("interrupted: nothing incomplete was left behind", file=sys.stderr)
+        print(f"{prog}: interrupted. Every output is written whole or not at all: what was complete is kept, "
+              f"nothing half-written was left behind; run the same command again to go on", file=sys.stderr)
         return 130
-    except known_errors() as exc:  # bad input or a missing library: one line, no traceback
-        print(f"robot-team {args.command}: {exc}", file=sys.stderr)
+    except InputError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            where = f" writing {exc.filename}" if exc.filename else ""
+            print(f"{prog}: the disk is full{where}: free some space or choose an output on another disk",
+                  file=sys.stderr)
+            return 2
+        if _on_user_path(exc, args):
+            print(f"{prog}: {exc.filename}: {exc.strerror}", file=sys.stderr)
+            return 2
+        raise
 
 
 if __name__ == "__main__":

@@ -9,8 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from common.errors import InputError
 from sim.config import CameraConfig, SimConfig
-from sim.simulation import to_float
+from sim.simulation import CampusSim, preprocess, to_float
+
+
+class SourceError(InputError):
+    """Frames asked of a source that it cannot give; the message says how to fix it."""
 
 
 class DatasetSource:
@@ -23,15 +28,14 @@ class DatasetSource:
     def __init__(self, dataset, robots, rounds: int, loop: bool = False):
         missing = [r for r in robots if r not in dataset.robots]
         if missing:
-            raise ValueError(f"robot {missing[0]} is not in dataset {dataset.path} (it has robots "
+            raise SourceError(f"robot {missing[0]} is not in dataset {dataset.path} (it has robots "
                              f"{','.join(map(str, dataset.robots))}): choose --team from those")
         if rounds > dataset.frames and not loop:
-            raise ValueError(f"{rounds} rounds but the dataset has {dataset.frames} frames per robot: "
+            raise SourceError(f"{rounds} rounds but the dataset has {dataset.frames} frames per robot: "
                              f"pass --loop to replay the patrol, or record a longer dataset")
         self.dataset = dataset
         self.frames = {r: dataset.load(r)["frames"] for r in robots}
         self.n = dataset.frames
-        self.loop = loop
 
     def __call__(self, round_: int) -> dict:
         k = round_ % self.n
@@ -48,8 +52,6 @@ class LiveSource:
     kind = "live"
 
     def __init__(self, robots, seed: int, rounds: int, camera: CameraConfig | None = None):
-        from sim.simulation import CampusSim, preprocess
-
         self._preprocess = preprocess
         self.config = SimConfig(seed=seed, robots=tuple(robots), frames=rounds, camera=camera or CameraConfig())
         self.sim = CampusSim(self.config)

@@ -11,6 +11,10 @@ Each round, in this order (DESIGN.md, "The team"):
 
 A blind robot has no camera: it does steps 2-4 only.
 
+Observers (:class:`TeamObserver`) see each memory input, each broadcast and the end of
+each round; they measure, they never change learning. A team without observers pays
+nothing for them.
+
 Randomness: child 1 of the run seed is the team's (child 0 is the simulation's); within
 it each robot has a stream keyed by its id, split into its memory's start nodes and its
 choice of cluster, so adding a robot changes no other robot's randomness.
@@ -18,16 +22,22 @@ choice of cluster, so adding a robot changes no other robot's randomness.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
-from memory import GNGParams, GrowingNeuralGas
+from common.errors import InputError, SchemaError
+from common.frames import FRAME_DIM
+from memory import NOISE_SOURCE, GNGParams, GrowingNeuralGas
 from team.messages import KeyframeBus, KeyframeMessage
 
-NOISE = "noise"
 BLIND_ID = 6          # the blind robot's id: the campus has robots 1-5
-FRAME_DIM = 60 * 80
+
+
+class TeamConfigError(InputError):
+    """A team configuration value is out of range; the message names the option."""
 
 
 def source_name(robot_id: int) -> str:
@@ -36,44 +46,67 @@ def source_name(robot_id: int) -> str:
 
 @dataclass(frozen=True)
 class TeamConfig:
+    """What a team run learns with: Algorithm 2's settings and the memories' parameters."""
+
     team: tuple                  # sighted robot ids, e.g. (1, 2, 3)
     period: int = 15             # rounds between broadcasts (the paper's sharing frequency)
     blind: bool = False          # add a blind robot
     seed: int = 0
     rounds: int = 2500
-    trace_every: int = 10        # rounds between samples of node count and share %
-    gng: dict = field(default_factory=lambda: GNGParams().to_dict())
+    gng: GNGParams = field(default_factory=GNGParams)
 
     def validate(self) -> None:
         if not self.team:
-            raise ValueError("the team is empty: pass e.g. --team 1,2,3")
+            raise TeamConfigError("the team is empty: pass e.g. --team 1,2,3")
         if len(set(self.team)) != len(self.team):
-            raise ValueError(f"a robot is listed twice in --team {','.join(map(str, self.team))}")
+            raise TeamConfigError(f"a robot is listed twice in --team {','.join(map(str, self.team))}")
+        if BLIND_ID in self.team:
+            raise TeamConfigError(f"robot {BLIND_ID} is the blind robot: add it with --blind, not in --team")
+        if any(r <= 0 for r in self.team):
+            raise TeamConfigError(f"robot ids are positive, got --team {','.join(map(str, self.team))}")
         if self.period <= 0:
-            raise ValueError(f"--period must be a positive number of rounds, got {self.period}")
+            raise TeamConfigError(f"--period must be a positive number of rounds, got {self.period}")
         if self.rounds <= 0:
-            raise ValueError(f"--rounds must be positive, got {self.rounds}")
-        if self.trace_every <= 0:
-            raise ValueError(f"trace_every must be positive, got {self.trace_every}")
+            raise TeamConfigError(f"--rounds must be positive, got {self.rounds}")
+        if self.seed < 0:
+            raise TeamConfigError(f"--seed must be a non-negative whole number, got {self.seed}")
 
     @property
     def sources(self) -> tuple:
-        return tuple(source_name(r) for r in self.team) + (NOISE,)
+        return tuple(source_name(r) for r in self.team) + (NOISE_SOURCE,)
 
     @property
     def members(self) -> tuple:
         return tuple(self.team) + ((BLIND_ID,) if self.blind else ())
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["team"] = list(self.team)
-        return d
+        return {"team": list(self.team), "period": self.period, "blind": self.blind, "seed": self.seed,
+                "rounds": self.rounds, "gng": self.gng.to_dict()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TeamConfig":
-        d = dict(d)
-        d["team"] = tuple(d["team"])
-        return cls(**d)
+    def from_dict(cls, d, where: str = "config") -> "TeamConfig":
+        """The config of a ``result.json``: every key present, none unknown, each of its type."""
+        if not isinstance(d, dict):
+            raise SchemaError(f"{where} must be a JSON object, got {type(d).__name__}")
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - fields)
+        if unknown:
+            raise SchemaError(f"{where}.{unknown[0]} is not a team setting (known: {', '.join(sorted(fields))})")
+        missing = sorted(fields - set(d))
+        if missing:
+            raise SchemaError(f"{where}.{missing[0]} is missing")
+        team = d["team"]
+        if not isinstance(team, list) or not all(_is_int(r) for r in team):
+            raise SchemaError(f"{where}.team must be a list of robot ids, got {team!r}")
+        for key in ("period", "seed", "rounds"):
+            if not _is_int(d[key]):
+                raise SchemaError(f"{where}.{key} must be a whole number, got {d[key]!r}")
+        if not isinstance(d["blind"], bool):
+            raise SchemaError(f"{where}.blind must be true or false, got {d['blind']!r}")
+        config = cls(team=tuple(team), period=d["period"], blind=d["blind"], seed=d["seed"], rounds=d["rounds"],
+                     gng=GNGParams.from_dict(d["gng"], strict=True))
+        config.validate()
+        return config
 
     def streams(self) -> dict:
         """Per robot id: (memory generator, cluster-choice generator)."""
@@ -86,10 +119,33 @@ class TeamConfig:
         return out
 
 
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+class TeamObserver:
+    """Sees the team learn; every hook is optional. ``kind`` is ``"own"`` for a robot's
+    camera frame and ``"keyframe"`` for a teammate's keyframe; ``q`` is the input's
+    provenance (the own source's name for an own frame, else a vector over the sources)."""
+
+    def before_input(self, robot: "Robot", x: np.ndarray, q, kind: str) -> None:
+        pass
+
+    def after_input(self, robot: "Robot", x: np.ndarray, q, kind: str) -> None:
+        pass
+
+    def on_broadcast(self, robot: "Robot", message: KeyframeMessage) -> None:
+        pass
+
+    def after_round(self, team: "Team") -> None:
+        pass
+
+
 class Robot:
     """A camera stream (or none: blind), a GNG memory and an inbox."""
 
-    def __init__(self, robot_id: int, sources, params: GNGParams, memory_rng, choice_rng, blind: bool = False):
+    def __init__(self, robot_id: int, sources, params: GNGParams, memory_rng, choice_rng, blind: bool = False,
+                 observers=()):
         self.id = robot_id
         self.name = source_name(robot_id)
         self.blind = blind
@@ -98,16 +154,9 @@ class Robot:
         self.memory = GrowingNeuralGas(dim=FRAME_DIM, sources=list(self.sources), params=params,
                                        random_state=memory_rng)
         self.choice_rng = choice_rng
+        self.observers = tuple(observers)
         self.inbox = []
         self.received = 0
-        self.instrument = False
-        # With instrument on: how the foreign part of the memory moves, input by input.
-        self.stats = {"own_inputs": 0, "foreign_won_back": 0, "keyframe_inputs": 0, "own_taken_over": 0,
-                      "foreign_overwritten": 0, "foreign_won_back_by_echo": 0, "foreign_net_structural": 0}
-        self._own_q = None
-        if not blind:
-            self._own_q = np.zeros(len(self.sources))
-            self._own_q[self.sources.index(self.name)] = 1.0
 
     def learn(self, frame) -> None:
         """Step 3 of Algorithm 2: own frame first, then the accepted keyframes."""
@@ -121,55 +170,53 @@ class Robot:
         self.inbox = []
 
     def _fit(self, x, q, kind: str) -> None:
-        if not self.instrument:
+        if not self.observers:
             self.memory.partial_fit(x, provenance=q)
             return
-        # What the input does to its winner: the winner's provenance moves by eps_b towards
-        # q (the GNG's rule), so its dominant source before and after says whether an own
-        # node was taken over by a keyframe, or a foreign node won back by an own frame.
-        mem = self.memory
-        _, p_old = mem.winner(x)
-        p_old = p_old.astype(np.float64)
-        skipped = mem.n_skipped_
-        foreign_before = self.share()[0]
-        mem.partial_fit(x, provenance=q)
-        s = self.stats
-        s[f"{kind}_inputs"] += 1
-        if mem.n_skipped_ != skipped or self.blind:
-            return
-        delta = self.share()[0] - foreign_before
-        own = self.sources.index(self.name)
-        q = self._own_q if isinstance(q, str) else np.asarray(q, dtype=np.float64)
-        p_new = p_old + mem.params.eps_b * (q - p_old)
-        was_own, is_own = int(np.argmax(p_old)) == own, int(np.argmax(p_new)) == own
-        by_winner = int(was_own and not is_own) - int((not was_own) and is_own)
-        if kind == "keyframe":
-            s["own_taken_over"] += was_own and not is_own
-            s["foreign_overwritten"] += not was_own
-            # An echo: a teammate relays what it learned from this robot, provenance and
-            # all, and the keyframe turns a foreign node back into an own one.
-            s["foreign_won_back_by_echo"] += (not was_own) and is_own
-        else:
-            s["foreign_won_back"] += (not was_own) and is_own
-        # The rest of the change in foreign nodes is structural: nodes inserted between
-        # foreign parents are born foreign, isolated nodes die (Algorithm 1).
-        s["foreign_net_structural"] += delta - by_winner
+        for o in self.observers:
+            o.before_input(self, x, q, kind)
+        self.memory.partial_fit(x, provenance=q)
+        for o in self.observers:
+            o.after_input(self, x, q, kind)
 
     def broadcast(self, round_: int) -> KeyframeMessage:
         """Step 4: the keyframe of a randomly chosen cluster, with its provenance."""
         clusters = self.memory.clusters()
         c = int(self.choice_rng.integers(len(clusters)))
         keyframe, provenance = self.memory.keyframe(c)
-        return KeyframeMessage.make(self.name, round_, keyframe, provenance, self.sources)
+        msg = KeyframeMessage.make(self.name, round_, keyframe, provenance, self.sources)
+        for o in self.observers:
+            o.on_broadcast(self, msg)
+        return msg
+
+    def composition(self) -> dict:
+        """Nodes by the memory's dominant provenance source: ``{source: count}``, every source."""
+        counts = np.bincount(self.memory.dominant_source(), minlength=len(self.sources))
+        return {s: int(c) for s, c in zip(self.sources, counts)}
 
     def share(self) -> tuple[int, int]:
-        """(x, z): nodes not originating from the own camera, all nodes."""
+        """(x, z): nodes not originating from the own camera, all nodes (the paper's x(i), z(i))."""
         dominant = self.memory.dominant_source()
         z = len(dominant)
         if self.blind:
             return z, z
         own = self.sources.index(self.name)
         return int(np.sum(dominant != own)), z
+
+    def shares(self) -> dict:
+        """The three share measures of this memory, in percent of its nodes:
+
+        - ``share_percent``: the paper's x(i)/z(i): nodes not from the own camera (noise included);
+        - ``teammate_percent``: nodes whose largest provenance component is a teammate;
+        - ``noise_percent``: nodes whose largest component is the random start (``noise``)."""
+        comp = self.composition()
+        z = sum(comp.values())
+        noise = comp[NOISE_SOURCE]
+        teammates = z - noise - comp.get(self.own, 0)
+        x, _ = self.share()
+        return {"nodes": z, "not_own": x, "teammate_nodes": teammates, "noise_nodes": noise,
+                "share_percent": 100.0 * x / z, "teammate_percent": 100.0 * teammates / z,
+                "noise_percent": 100.0 * noise / z}
 
 
 def share_percent(robots) -> float:
@@ -178,25 +225,26 @@ def share_percent(robots) -> float:
     return float(100.0 * np.mean([x / z for x, z in (r.share() for r in sighted)]))
 
 
+def team_shares(robots) -> dict:
+    """Each share measure averaged over the sighted robots (as the paper's share %)."""
+    sighted = [r.shares() for r in robots if not r.blind]
+    return {key: float(np.mean([s[key] for s in sighted]))
+            for key in ("share_percent", "teammate_percent", "noise_percent")}
+
+
 class Team:
     """Robots, an in-process keyframe bus and a round clock."""
 
-    def __init__(self, config: TeamConfig, instrument: bool = False, log_messages: bool = False):
-        """``instrument`` counts, input by input, foreign nodes gained from keyframes and
-        lost to own frames; ``log_messages`` keeps every broadcast. Neither changes learning."""
+    def __init__(self, config: TeamConfig, observers=()):
         config.validate()
         self.config = config
-        params = GNGParams.from_dict(config.gng)
+        self.observers = tuple(observers)
         streams = config.streams()
-        self.robots = [Robot(rid, config.sources, params, *streams[rid], blind=(rid == BLIND_ID and config.blind))
+        self.robots = [Robot(rid, config.sources, config.gng, *streams[rid], blind=(rid == BLIND_ID and config.blind),
+                             observers=self.observers)
                        for rid in config.members]
-        for robot in self.robots:
-            robot.instrument = instrument
         self.bus = KeyframeBus([r.name for r in self.robots])
-        self.messages = [] if log_messages else None
         self.round = 0
-        self.trace = {"round": [], "team_share_percent": [],
-                      "robots": {r.name: {"nodes": [], "share_percent": []} for r in self.robots}}
 
     def step(self, frames: dict) -> None:
         """One round. ``frames`` maps sighted robot id -> 4800-d float32 frame."""
@@ -207,34 +255,16 @@ class Team:
             robot.learn(None if robot.blind else frames[robot.id])  # steps 1 and 3
         if (t + 1) % self.config.period == 0:              # step 4
             for robot in self.robots:
-                msg = robot.broadcast(t)
-                self.bus.broadcast(msg)
-                if self.messages is not None:
-                    self.messages.append(msg)
+                self.bus.broadcast(robot.broadcast(t))
         self.round += 1
-        if self.round % self.config.trace_every == 0 or self.round == self.config.rounds:
-            self._sample()
-
-    def _sample(self) -> None:
-        self.trace["round"].append(self.round)
-        self.trace["team_share_percent"].append(share_percent(self.robots))
-        for robot in self.robots:
-            x, z = robot.share()
-            self.trace["robots"][robot.name]["nodes"].append(z)
-            self.trace["robots"][robot.name]["share_percent"].append(100.0 * x / z)
-
-    def late_mean(self, values, fraction: float = 0.2) -> float:
-        """Mean of a traced series over the last ``fraction`` of the rounds."""
-        rounds = np.asarray(self.trace["round"])
-        values = np.asarray(values, dtype=float)
-        keep = rounds > self.config.rounds * (1.0 - fraction)
-        return float(values[keep].mean()) if keep.any() else float(values[-1])
+        for o in self.observers:
+            o.after_round(self)
 
     def run(self, source, progress: bool = True, desc: str = "rounds") -> "Team":
         """Run ``config.rounds`` rounds, taking frames from ``source(round)``."""
-        from tqdm import tqdm
-
-        for _ in tqdm(range(self.config.rounds), desc=desc, unit="round", disable=not progress,
-                      dynamic_ncols=True, leave=False, mininterval=0.5):
+        rounds = range(self.config.rounds)
+        if progress:  # tqdm only when shown: it creates a process-wide lock (a semaphore)
+            rounds = tqdm(rounds, desc=desc, unit="round", dynamic_ncols=True, leave=False, mininterval=0.5)
+        for _ in rounds:
             self.step(source(self.round))
         return self

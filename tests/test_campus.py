@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from sim.areas import AREA_SPECS, area_by_name, area_of_robot
 from sim.config import ROBOT_AREAS, SimConfig
 from sim.textures import check_textures, render_textures
 
@@ -112,4 +113,41 @@ def test_frames_are_preprocessed_grey_80x60():
 
 
 def test_robot_areas_are_the_papers():
-    assert ROBOT_AREAS == {1: "corridor_a", 2: "corridor_b", 3: "passageway", 4: "car_park", 5: "road"}
+    papers = {1: "corridor_a", 2: "corridor_b", 3: "passageway", 4: "car_park", 5: "road"}
+    assert {spec.robot: spec.name for spec in AREA_SPECS} == papers
+    assert ROBOT_AREAS == papers  # the derived mapping other packages use
+    for robot, name in papers.items():
+        assert area_of_robot(robot) is area_by_name(name)
+
+
+def test_every_area_spec_has_its_area_class_and_its_own_render_group():
+    from sim.areas import HIDDEN_GROUP
+    from sim.world import AREA_CLASSES
+
+    assert set(AREA_CLASSES) == {spec.name for spec in AREA_SPECS}
+    assert all(AREA_CLASSES[spec.name].name == spec.name for spec in AREA_SPECS)
+    groups = [spec.group for spec in AREA_SPECS]
+    assert len(set(groups)) == len(groups) and HIDDEN_GROUP not in groups
+
+
+def test_each_camera_draws_only_its_own_area_and_robot():
+    """The render group of every geom comes from its area's spec (culling: DESIGN.md)."""
+    from sim.world import Campus
+
+    campus = Campus(SimConfig(seed=0), np.random.default_rng(0))
+    for spec in AREA_SPECS:
+        for part in (campus.areas[spec.name].mjcf_model, campus.robots[spec.robot].mjcf_model):
+            assert {g.group for g in part.find_all("geom")} == {spec.group}
+        np.testing.assert_array_equal(campus.to_world(spec.name, [[0.0, 0.0]])[0], spec.origin)
+
+
+def test_config_validation_does_not_load_the_simulator():
+    import subprocess
+    import sys
+
+    code = ("import sys; from sim.config import SimConfig; SimConfig(robots=(1, 4)).validate(); "
+            "bad = [m for m in ('mujoco', 'dm_control') if m in sys.modules]; assert not bad, bad")
+    from conftest import ROOT
+
+    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr

@@ -109,12 +109,13 @@ def test_interrupted_dataset_is_never_taken_for_complete(tmp_path, sig):
     from sim.dataset import DatasetError, open_dataset
 
     out = tmp_path / "ds"
-    proc = subprocess.Popen([sys.executable, "-m", "team", "dataset", "--out", str(out), "--frames", "2000", "--quiet"],
+    # 20,000 frames: minutes of recording, against a wait for its first written frames.
+    proc = subprocess.Popen([sys.executable, "-m", "team", "dataset", "--out", str(out), "--frames", "20000", "--quiet"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    while time.time() < deadline and not any(tmp_path.glob(".ds.partial-*/robot*.mp4")):
-        time.sleep(0.2)
-    time.sleep(1.0)
+    deadline = time.monotonic() + 300
+    while not any(p.stat().st_size > 0 for p in tmp_path.glob(".ds.partial-*/robot*.mp4")):
+        assert time.monotonic() < deadline and proc.poll() is None, "the recording never started"
+        time.sleep(0.05)
     proc.send_signal(sig)
     proc.wait(timeout=60)
     assert proc.returncode != 0

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_cli
-from team.experiments import ROBOT_COLUMNS, Scale, reproduce
+from team.experiments.reproduce import Scale, reproduce
+from team.experiments.sweep import ROBOT_COLUMNS, prepare_out
 
 
 def _sweep(dataset, out, *extra):
@@ -80,6 +81,7 @@ def test_bad_sweep_input_gets_one_line(small_dataset, tmp_path, args, words):
 def test_reproduce_writes_figures_fits_and_report(small_dataset, tmp_path):
     import shutil
 
+    prepare_out(tmp_path, "reproduce")
     shutil.copytree(small_dataset.path, tmp_path / "dataset")  # reused, not re-recorded
     scale = Scale(frames=200, dataset_seed=3, seeds=2, teams=(2, 3), periods=(5, 10, 15, 20, 25), fine_periods=(2, 4, 6, 8, 10, 12),
                   study_teams=(3,), study_periods=(5, 25), study_seeds=2, study_lengths=(200, 400))
@@ -94,7 +96,7 @@ def test_reproduce_writes_figures_fits_and_report(small_dataset, tmp_path):
         for fit in models.values():
             assert set(fit) >= {"params", "r2"}
     # The fine sweep's fit is the fit of its mean curve, recomputed from the run table.
-    from team.fits import fit_curves
+    from team.experiments.fits import fit_curves
     with open(tmp_path / "fine_sweep_teams.csv") as f:
         rows = list(csv.DictReader(f))
     periods = sorted({int(r["period"]) for r in rows})

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from team import fits as F
+from team.experiments import fits as F
 
 X = np.arange(2.0, 41.0, 2.0)  # the paper's 3-robot sweep: 2..40 step 2
 

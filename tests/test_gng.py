@@ -14,6 +14,7 @@ import sys
 import numpy as np
 import pytest
 
+from common.errors import SchemaError
 from memory import (
     MEMORY_FORMAT_VERSION,
     GNGParams,
@@ -87,8 +88,36 @@ def test_params_out_of_range_raise(bad):
 
 
 def test_params_from_dict_rejects_unknown_fields():
-    with pytest.raises(ValueError, match="unknown GNGParams field"):
+    with pytest.raises(SchemaError, match=r"GNGParams: unknown key 'lambda_' \(known: max_nodes,"):
         GNGParams.from_dict({"max_nodes": 5, "lambda_": 3})
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"max_nodes": "5"}, r"key 'max_nodes' must be an integer, got '5'"),
+    ({"max_nodes": 5.0}, r"key 'max_nodes' must be an integer, got 5.0"),
+    ({"max_nodes": True}, r"key 'max_nodes' must be an integer, got True"),
+    ({"eps_b": True}, r"key 'eps_b' must be a number, got True"),
+    ({"eps_b": "0.5"}, r"key 'eps_b' must be a number"),
+    ({"skip_same_winner": 1}, r"key 'skip_same_winner' must be true or false"),
+    ({"skip_distance": None}, r"key 'skip_distance' must be a number, got None"),
+    ({"max_nodes": 1}, r"key 'max_nodes' must be >= 2"),
+    ({"eps_b": float("nan")}, r"key 'eps_b' must be in"),
+    ([("max_nodes", 5)], r"expected a JSON object"),
+])
+def test_params_from_dict_names_the_mistyped_key(data, message):
+    with pytest.raises(SchemaError, match=message):
+        GNGParams.from_dict(data)
+
+
+def test_params_from_dict_strict_requires_every_key_and_names_the_missing_one():
+    full = GNGParams(max_nodes=7).to_dict()
+    assert GNGParams.from_dict(full, strict=True) == GNGParams(max_nodes=7)
+    assert GNGParams.from_dict({"max_nodes": 7}) == GNGParams(max_nodes=7)  # not strict: defaults
+    del full["eps_n"]
+    with pytest.raises(SchemaError, match=r"GNGParams: missing key 'eps_n'"):
+        GNGParams.from_dict(full, strict=True)
+    # a whole number where a float is expected is what JSON writers give: accepted
+    assert GNGParams.from_dict({**GNGParams().to_dict(), "eps_b": 1}, strict=True).eps_b == 1.0
 
 
 # ---------------------------------------------------------------- construction
@@ -496,13 +525,28 @@ def gng3():
     (np.zeros(3), [0.5, 0.4, 0.0], "sums to 0.9"),
     (np.zeros(3), [0.5, np.nan, 0.5], "NaN"),
     (np.zeros(3), "robot9", "unknown source 'robot9'"),
+    ([0.0, float("nan"), 0.0], "a", "NaN or inf"),
+    (np.array([1e39, 0.0, 0.0]), "a", "too large for float32"),
+    (np.zeros(3, dtype=complex), "a", "real numbers"),
+    (np.zeros(3), [np.inf, 0.0, 0.0], "provenance contains NaN or inf"),
+    (np.zeros(3), [-np.inf, 1.0, 1.0], "provenance contains NaN or inf"),
+    (np.zeros(3), np.array([[1.0, 0.0, 0.0]]), r"provenance has shape \(1, 3\)"),
 ])
+@pytest.mark.filterwarnings("error")  # refused with a ValueError, not a warning first
 def test_bad_input_raises_value_error_and_changes_nothing(gng3, x, provenance, message):
     before = gng3.weights_
     with pytest.raises(ValueError, match=message):
         gng3.partial_fit(x, provenance)
     np.testing.assert_array_equal(before, gng3.weights_)
     assert gng3.n_inputs_ == 0
+    # and learning goes on as in a memory that never saw the bad input
+    twin = GrowingNeuralGas(dim=3, sources=SOURCES, random_state=0)
+    for t in range(30):
+        x_good, q_good = np.full(3, t / 30.0), [0.25, 0.25, 0.5] if t % 2 else "b"
+        gng3.partial_fit(x_good, q_good)
+        twin.partial_fit(x_good, q_good)
+    for name in ("weights_", "provenance_", "errors_", "edges_", "edge_ages_"):
+        np.testing.assert_array_equal(getattr(gng3, name), getattr(twin, name))
 
 
 def test_provenance_within_tolerance_is_accepted_and_renormalised(gng3):

@@ -7,10 +7,11 @@ import cv2
 import numpy as np
 import pytest
 
-from memory import GNGParams, GrowingNeuralGas, draw_memory, load_memory_arrays
+from memory import FRAME_SHAPE, GNGParams, GrowingNeuralGas, draw_memory, load_memory_arrays
 from memory.figures import layout_memory, source_color_map
 
-H, W = 60, 80
+H, W = FRAME_SHAPE
+assert (H, W) == (60, 80)  # the design's 80x60 grey frames
 DIM = H * W
 ROBOTS = ("robot1", "robot2", "robot3")
 SOURCES = ROBOTS + ("noise",)
@@ -211,6 +212,27 @@ def test_draw_memory_accepts_the_arrays_of_a_memory_file(tmp_path, two_robot_mem
         draw_memory(raw, tmp_path / "raw.png")
     with pytest.raises(ValueError, match="image_shape"):
         draw_memory(two_robot_memory, tmp_path / "bad.png", image_shape=(10, 10))
+    assert not (tmp_path / "bad.png").exists()
+
+
+def test_draw_memory_takes_its_default_image_shape_from_frame_shape():
+    import inspect
+
+    assert inspect.signature(draw_memory).parameters["image_shape"].default == FRAME_SHAPE
+
+
+def test_draw_memory_refuses_a_corrupt_memory_file_through_the_loader(tmp_path, two_robot_memory):
+    from memory import MemoryFileError
+
+    two_robot_memory.save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz", allow_pickle=False) as f:
+        arrays = dict(f)
+    arrays["weights"][0, 0] = np.nan
+    with open(tmp_path / "nan.npz", "wb") as f:
+        np.savez(f, **arrays)
+    with pytest.raises(MemoryFileError, match=r"nan\.npz: 'weights' contains NaN or inf"):
+        draw_memory(load_memory_arrays(tmp_path / "nan.npz"), tmp_path / "nan.png")
+    assert not (tmp_path / "nan.png").exists()
 
 
 def test_layout_puts_each_cluster_in_its_own_region_without_overlap():

@@ -5,8 +5,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from team import fits as F
-from team import plots as P
+from team.experiments import fits as F
+from team.experiments import plots as P
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 PERIODS = np.array([5.0, 15.0, 25.0, 35.0, 45.0, 55.0])
@@ -82,3 +82,65 @@ def test_plot_series_and_overwrite(tmp_path):
     _check_png(out, tmp_path)
     assert os.path.getsize(out) != first  # replaced in place
     assert sorted(os.listdir(tmp_path)) == ["series.png"]
+
+
+# ---------------------------------------------------------------- bands within the scale
+
+
+@pytest.mark.parametrize("method", ["auto", "t", "bootstrap"])
+def test_share_band_of_two_seeds_stays_within_0_and_100(method):
+    share = np.array([[1.0, 2.0, 0.0], [40.0, 90.0, 3.0]])
+    band = P.share_band(share, method=method)
+    assert all(0.0 <= iv.lo <= iv.mean <= iv.hi <= 100.0 for iv in band)
+    assert [iv.mean for iv in band] == pytest.approx([20.5, 46.0, 1.5])
+
+
+def _drawn(monkeypatch, curves, **kw):
+    """The figure plot_share_vs_period would save: its bands' y values and legend title."""
+    seen = {}
+
+    def keep(fig, path):
+        ax = fig.axes[0]
+        seen["bands"] = [c.get_paths()[0].vertices[:, 1] for c in ax.collections]
+        seen["legend"] = ax.get_legend().get_title().get_text()
+        seen["ylim"] = ax.get_ylim()
+        plt.close(fig)
+        return str(path)
+
+    monkeypatch.setattr(P, "save_atomic", keep)
+    P.plot_share_vs_period(curves, "unused.png", **kw)
+    return seen
+
+
+def test_figure5_band_of_two_seeds_is_drawn_inside_0_and_100(monkeypatch):
+    curves = {"2 robots": (PERIODS, np.array([[1.0] * 6, [40.0] * 6]))}
+    seen = _drawn(monkeypatch, curves)
+    ys = np.concatenate(seen["bands"])
+    assert ys.min() >= 0.0 and ys.max() <= 100.0
+    assert "n is only 2" in seen["legend"] and "clipped to [0, 100]" in seen["legend"]
+    assert seen["ylim"][0] >= -2.0  # the axis does not show a negative share either
+    # the same curve without bounds: the plain t-interval of 2 seeds goes below 0
+    seen = _drawn(monkeypatch, curves, bounds=None)
+    assert np.concatenate(seen["bands"]).min() < 0.0
+    assert "clipped" not in seen["legend"]
+
+
+def test_figure5_band_of_many_seeds_is_a_bootstrap_without_warning(monkeypatch):
+    rng = np.random.default_rng(3)
+    curves = {"3 robots": (PERIODS, np.clip(20 + rng.normal(0, 5, (6, PERIODS.size)), 0, 100))}
+    seen = _drawn(monkeypatch, curves, rng=np.random.default_rng(np.random.SeedSequence(1)))
+    assert "percentile bootstrap" in seen["legend"] and "n is only" not in seen["legend"]
+    ys = np.concatenate(seen["bands"])
+    assert ys.min() >= 0.0 and ys.max() <= 100.0
+    # reproducible: the default stream is a fixed SeedSequence, not numpy's global state
+    a = _drawn(monkeypatch, curves)["bands"]
+    np.random.seed(123)
+    b = _drawn(monkeypatch, curves)["bands"]
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_band_label_names_method_and_small_n():
+    band = P.share_band(np.array([[1.0, 2.0], [40.0, 3.0]]))
+    text = P.band_label(band)
+    assert "t-interval" in text and "n is only 2" in text
+    assert P.band_label(P.share_band(np.array([[1.0, 2.0]]))).startswith("mean over seeds (one seed")

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from team import stats as S
+from team.experiments import stats as S
 
 PERIODS = np.array([5.0, 15.0, 25.0, 35.0, 45.0, 55.0])
 BASE = 60.0 - 12.0 * np.log(PERIODS)
@@ -156,3 +156,50 @@ def test_bootstrap_mean_ci():
         S.bootstrap_mean_ci([], n_boot=10, level=0.9, rng=0)
     with pytest.raises(TypeError):
         S.bootstrap_mean_ci([1.0, 2.0], n_boot=10, level=0.9, rng="seed")
+
+
+# ---------------------------------------------------------------- bounded intervals of a share
+
+
+@pytest.mark.parametrize("method", ["auto", "t", "bootstrap"])
+def test_two_seed_share_interval_stays_within_0_and_100(method):
+    iv = S.bounded_mean_ci([1.0, 40.0], method=method, rng=np.random.default_rng(0))
+    assert 0.0 <= iv.lo <= iv.mean <= iv.hi <= 100.0
+    assert iv.mean == pytest.approx(20.5) and iv.n == 2 and iv.small
+
+
+def test_two_seed_t_interval_is_clipped_and_marked():
+    m, lo, hi = S.mean_ci([1.0, 40.0])
+    assert lo < 0.0 and hi > 100.0  # the unclipped t-interval of 2 seeds leaves the scale
+    iv = S.bounded_mean_ci([1.0, 40.0])  # auto: t under SMALL_SAMPLE seeds
+    assert iv.method == "t" and iv.clipped
+    assert (iv.lo, iv.hi) == (0.0, 100.0)
+    unbounded = S.bounded_mean_ci([1.0, 40.0], bounds=None)
+    assert unbounded.lo == pytest.approx(lo) and unbounded.hi == pytest.approx(hi) and not unbounded.clipped
+
+
+def test_bounded_interval_equals_t_interval_when_inside():
+    v = [40.0, 42.0, 41.0]
+    iv = S.bounded_mean_ci(v)
+    assert (iv.mean, iv.lo, iv.hi) == pytest.approx(S.mean_ci(v)) and not iv.clipped
+
+
+def test_bounded_interval_bootstraps_from_five_seeds_reproducibly():
+    v = [1.0, 3.0, 40.0, 2.0, 0.0]
+    a = S.bounded_mean_ci(v, rng=np.random.default_rng(np.random.SeedSequence(5)))
+    b = S.bounded_mean_ci(v, rng=np.random.default_rng(np.random.SeedSequence(5)))
+    assert a == b and a.method == "bootstrap" and not a.small
+    assert 0.0 <= a.lo <= a.hi <= 40.0  # a percentile bootstrap stays within the values
+    with pytest.raises(ValueError, match="rng"):
+        S.bounded_mean_ci(v)  # the bootstrap needs an explicit generator
+
+
+def test_bounded_interval_single_seed_and_bad_input():
+    iv = S.bounded_mean_ci([7.0])
+    assert (iv.lo, iv.mean, iv.hi, iv.method, iv.small) == (7.0, 7.0, 7.0, "single", False)
+    with pytest.raises(ValueError, match="bounds"):
+        S.bounded_mean_ci([-1.0, 5.0])  # a negative share is a bug, not a sample
+    with pytest.raises(ValueError, match="method"):
+        S.bounded_mean_ci([1.0, 2.0], method="normal")
+    with pytest.raises(ValueError, match="bounds"):
+        S.bounded_mean_ci([1.0, 2.0], bounds=(5, 5))

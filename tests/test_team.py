@@ -8,14 +8,16 @@ import pytest
 from conftest import run_cli
 from memory import load_memory_arrays
 from team.messages import KeyframeMessage
-from team.run import run_team
+from team.experiments.observers import ForeignFlows
+from team.experiments.run import RunOptions, run_team
 from team.sources import DatasetSource
 from team.team import BLIND_ID, Team, TeamConfig
 
 
 def _run(dataset, out, team=(1, 2, 3), period=15, rounds=2500, blind=False, seed=0, loop=False):
     config = TeamConfig(team=tuple(team), period=period, blind=blind, seed=seed, rounds=rounds)
-    return run_team(config, DatasetSource(dataset, config.team, rounds, loop=loop), out, figures=False, progress=False)
+    return run_team(config, DatasetSource(dataset, config.team, rounds, loop=loop), out, options=RunOptions(figures=False),
+                    progress=False)
 
 
 def _dominant(path):
@@ -45,6 +47,24 @@ def test_period_longer_than_the_run_means_no_sharing(dataset_2500, tmp_path):
     for r in result["robots"]:
         dominant, own = _dominant(tmp_path / f"robot{r['id']}_memory.npz")
         assert all(d in (own, "noise") for d in dominant), dominant
+        # Nothing came from a teammate; whatever is not own is the random start.
+        assert r["teammate_percent"] == 0 and r["teammate_nodes"] == 0
+        assert r["noise_percent"] == pytest.approx(r["share_percent"])
+        assert r["noise_nodes"] == sum(d == "noise" for d in dominant)
+    assert result["team_teammate_percent"] == 0
+
+
+def test_teammate_and_noise_measures_count_the_saved_memories(dataset_2500, tmp_path):
+    result = _run(dataset_2500, tmp_path, team=(1, 2, 3), period=5, rounds=1500)
+    for r in result["robots"]:
+        dominant, own = _dominant(tmp_path / f"robot{r['id']}_memory.npz")
+        mates = sum(d not in (own, "noise") for d in dominant)
+        noise = sum(d == "noise" for d in dominant)
+        assert (r["teammate_nodes"], r["noise_nodes"]) == (mates, noise)
+        assert r["teammate_percent"] == pytest.approx(100 * mates / len(dominant))
+        assert r["noise_percent"] == pytest.approx(100 * noise / len(dominant))
+    assert result["team_teammate_percent"] > 0
+    assert result["team_teammate_percent"] == pytest.approx(np.mean([r["teammate_percent"] for r in result["robots"]]))
 
 
 def test_sharing_every_5_rounds_puts_teammates_in_every_memory(dataset_2500, tmp_path):
@@ -78,6 +98,9 @@ def test_blind_robot_memory_is_all_foreign(dataset_2500, tmp_path):
     assert not any(d == f"robot{BLIND_ID}" for d in dominant)
     learned = {d for d in dominant if d != "noise"}
     assert learned and learned <= {"robot1", "robot2", "robot3", "robot4"}
+    # All of it is teammates' or the random start's.
+    assert blind[0]["teammate_percent"] + blind[0]["noise_percent"] == pytest.approx(100.0)
+    assert blind[0]["teammate_nodes"] == len(dominant) - dominant.count("noise") > 0
     # The blind robot is reported on its own, not in the team's share percentage.
     sighted = [r["share_percent"] for r in result["robots"] if not r["blind"]]
     assert result["team_share_percent"] == pytest.approx(np.mean(sighted))
@@ -136,8 +159,12 @@ def test_messages_are_plain_data():
 
 @pytest.mark.parametrize("args, words", [
     (["--team", "1,7"], "robot 7 is not in dataset"),
-    (["--period", "0"], "--period must be a positive"),
-    (["--period", "-3"], "--period must be a positive"),
+    (["--period", "0"], "--period must be at least 1"),
+    (["--period", "-3"], "--period must be at least 1"),
+    (["--seed", "-1"], "--seed must be at least 0"),
+    (["--rounds", "0"], "--rounds must be at least 1"),
+    (["--team", "1,1"], "--team lists 1 twice"),
+    (["--team", "1,6"], "robot 6 is the blind robot"),
     (["--rounds", "500"], "pass --loop"),
 ])
 def test_bad_learn_input_gets_one_line(small_dataset, tmp_path, args, words):
@@ -169,11 +196,12 @@ def test_learn_refuses_a_dataset_that_fails_its_manifest_check(small_dataset, tm
 def test_instrumented_run_learns_the_same_and_its_flows_add_up(small_dataset):
     config = TeamConfig(team=(1, 2, 3), period=3, rounds=200, seed=2)
     plain = Team(config).run(DatasetSource(small_dataset, config.team, 200), progress=False)
-    watched = Team(config, instrument=True).run(DatasetSource(small_dataset, config.team, 200), progress=False)
+    flows = ForeignFlows(config)
+    watched = Team(config, observers=[flows]).run(DatasetSource(small_dataset, config.team, 200), progress=False)
     for a, b in zip(plain.robots, watched.robots):
         np.testing.assert_array_equal(a.memory.weights_, b.memory.weights_)
         np.testing.assert_array_equal(a.memory.provenance_, b.memory.provenance_)
-        s = b.stats
+        s = flows.counts[b.name]
         assert s["own_inputs"] == 200 and s["keyframe_inputs"] == b.received
         # Every change in foreign nodes is accounted for: the start's two noise nodes,
         # takeovers, win-backs (own frames and echoes) and births minus deaths.

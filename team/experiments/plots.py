@@ -2,8 +2,9 @@
 
 * :func:`plot_share_vs_period` -- the paper's Figure 5: share % against
   sharing period, one line per team size (mean over seeds, markers) with a
-  t-based confidence band (:func:`team.stats.mean_ci`) when there is more
-  than one seed.
+  confidence band within [0, 100] (:func:`share_band`, from
+  :func:`team.experiments.stats.bounded_mean_ci`) when there is more than one
+  seed; the legend names the interval and warns when n is small.
 * :func:`plot_fits` -- data points plus each fitted curve from
   :func:`team.fits.fit_curves`, legend ranked by R^2.
 * :func:`plot_series` -- generic multi-line plot (e.g. node count or share %
@@ -17,7 +18,6 @@ needed, and returns the path it wrote.
 from __future__ import annotations
 
 import os
-import tempfile
 
 import matplotlib
 
@@ -25,43 +25,61 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from team import fits as _fits  # noqa: E402
-from team import stats as _stats  # noqa: E402
+from common.files import write_figure  # noqa: E402
+from team.experiments import fits as _fits  # noqa: E402
+from team.experiments import stats as _stats  # noqa: E402
 
-__all__ = ["plot_share_vs_period", "plot_fits", "plot_series", "save_atomic"]
+__all__ = ["plot_share_vs_period", "share_band", "band_label", "plot_fits", "plot_series", "save_atomic"]
 
 _DPI = 120
 
 
-def _current_umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def save_atomic(fig, path) -> str:
-    """Save ``fig`` as PNG to ``path`` atomically and close it; return path."""
+    """Save ``fig`` as PNG to ``path`` (the project's atomic writer) and close it; return path."""
     path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        dir=directory, prefix="." + os.path.basename(path) + ".", suffix=".png"
-    )
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=_DPI, bbox_inches="tight")
-        # mkstemp creates the file 0600; give it the usual umask-based mode
-        os.chmod(tmp, 0o666 & ~_current_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+        write_figure(path, fig, dpi=_DPI, bbox_inches="tight")
     finally:
         plt.close(fig)
     return path
+
+
+#: The plots' own random stream (bootstrap bands): fixed, so a figure is reproducible.
+PLOT_SEED = 2013
+
+
+def _plot_rng():
+    return np.random.default_rng(np.random.SeedSequence(PLOT_SEED))
+
+
+def share_band(share, level: float = 0.95, method: str = "auto", bounds=_stats.SHARE_BOUNDS,
+               rng=None) -> list:
+    """One :class:`team.experiments.stats.Interval` per period (column) of ``share``
+    [n_seeds, P]: the band of Figure 5, within ``bounds``."""
+    share = np.asarray(share, dtype=float)
+    if share.ndim == 1:
+        share = share[None, :]
+    gen = _plot_rng() if rng is None else _stats.as_generator(rng)
+    return [_stats.bounded_mean_ci(share[:, j], level=level, method=method, bounds=bounds, rng=gen)
+            for j in range(share.shape[1])]
+
+
+def band_label(intervals, level: float = 0.95, bounds=_stats.SHARE_BOUNDS) -> str:
+    """What a band is, in words: its method, whether it was clipped, and a warning
+    when it rests on fewer than :data:`team.experiments.stats.SMALL_SAMPLE` seeds."""
+    ns = [iv.n for iv in intervals]
+    methods = sorted({iv.method for iv in intervals if iv.method != "single"})
+    if not methods:
+        return "mean over seeds (one seed: no band)"
+    names = {"t": "t-interval", "bootstrap": "percentile bootstrap"}
+    text = f"band = {level:.0%} CI of the mean\n({', '.join(names[m] for m in methods)})"
+    if any(iv.clipped for iv in intervals) and bounds is not None:
+        text += f"\nclipped to [{bounds[0]:g}, {bounds[1]:g}]"
+    small = min(n for n in ns if n > 1)
+    if small < _stats.SMALL_SAMPLE:
+        text += f"\nwide because n is only {small} seed{'s' if small != 1 else ''}"
+    return text
 
 
 def plot_share_vs_period(
@@ -71,16 +89,26 @@ def plot_share_vs_period(
     ylabel: str = "share % (memory from other robots)",
     xlabel: str = "sharing period (rounds between broadcasts)",
     level: float = 0.95,
+    method: str = "auto",
+    bounds=_stats.SHARE_BOUNDS,
+    rng=None,
 ) -> str:
     """Figure 5: mean share % over seeds against period, with CI bands.
 
     ``curves`` maps a label (e.g. ``"2 robots"``) to ``(periods, share)``
     with periods of shape [P] and share of shape [n_seeds, P] (a 1-D share
     of length P counts as one seed).  Points are sorted by period.  The band
-    is the ``level`` t-interval of the mean over seeds; no band for one seed.
+    is the ``level`` interval of the mean over seeds of
+    :func:`team.experiments.stats.bounded_mean_ci` with ``method`` ("auto":
+    t-interval clipped to ``bounds`` under 5 seeds, percentile bootstrap from
+    5 on; "t"; "bootstrap") and ``bounds`` (default [0, 100]: a share); no band
+    for one seed.  ``rng`` (Generator or int) feeds the bootstrap; by default a
+    fixed SeedSequence, so the figure is reproducible.  The legend says which
+    interval it is, if it was clipped, and if n is small.
     """
     if not curves:
         raise ValueError("curves is empty")
+    gen = _plot_rng() if rng is None else _stats.as_generator(rng)
     prepared = []
     for label, value in curves.items():
         try:
@@ -102,27 +130,32 @@ def plot_share_vs_period(
             )
         order = np.argsort(periods, kind="stable")
         periods, share = periods[order], share[:, order]
-        stats = np.array([_stats.mean_ci(share[:, j], level)
-                          for j in range(periods.size)])
-        prepared.append((str(label), periods, share.shape[0], stats))
+        intervals = share_band(share, level=level, method=method, bounds=bounds, rng=gen)
+        prepared.append((str(label), periods, share.shape[0], intervals))
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    any_band = False
-    for label, periods, n_seeds, st in prepared:
-        line, = ax.plot(periods, st[:, 0], marker="o", lw=1.8,
+    every = []
+    for label, periods, n_seeds, ivs in prepared:
+        mean = np.array([iv.mean for iv in ivs])
+        line, = ax.plot(periods, mean, marker="o", lw=1.8,
                         label=f"{label} (n={n_seeds} seed{'s' if n_seeds != 1 else ''})")
         if n_seeds > 1:
-            any_band = True
-            ax.fill_between(periods, st[:, 1], st[:, 2],
+            every += ivs
+            ax.fill_between(periods, [iv.lo for iv in ivs], [iv.hi for iv in ivs],
                             color=line.get_color(), alpha=0.18, lw=0)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    legend_title = (f"mean over seeds; band = {level:.0%} t-CI"
-                    if any_band else "mean over seeds")
+    if bounds is not None:
+        # the axis no further than just past the scale (markers at 0 stay whole)
+        lo, hi = ax.get_ylim()
+        pad = 0.02 * (bounds[1] - bounds[0])
+        ax.set_ylim(max(lo, bounds[0] - pad), min(hi, bounds[1] + pad))
+    legend_title = ("mean over seeds\n" + band_label(every, level, bounds)) if every else "mean over seeds"
+    # beside the axes, so that it hides no band
     ax.legend(title=legend_title, fontsize="small", title_fontsize="small",
-              loc="best")
+              loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return save_atomic(fig, path)
 
 

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-FRAME_SHAPE = (60, 80)
+from common.files import write_bytes
+from common.frames import FRAME_SHAPE
+from memory.figures import source_color_map
+
 SCALE = 2
 
 
@@ -36,16 +38,14 @@ def _grid(tiles, cols: int, title: str) -> np.ndarray:
 
 
 def _write(path: Path, img: np.ndarray) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    cv2.imwrite(str(tmp), img)
-    os.replace(tmp, path)
+    ok, png = cv2.imencode(".png", img)
+    if not ok:
+        raise RuntimeError(f"OpenCV could not encode {path}")
+    write_bytes(path, png.tobytes())
 
 
 def source_colour(sources, name: str):
     """BGR colour of a source, the same as in the memory graphs (memory.figures)."""
-    from memory.figures import source_color_map
-
     r, g, b = source_color_map(list(sources))[name]
     return (int(b * 255), int(g * 255), int(r * 255))
 

@@ -9,6 +9,11 @@
 * :func:`bootstrap_spearman_ci` -- percentile bootstrap over seeds of the
   Spearman rho between period and the seed-averaged share curve.
 * :func:`bootstrap_mean_ci` -- percentile bootstrap of a mean.
+* :func:`bounded_mean_ci` -- the interval of a mean share % over seeds that
+  respects the scale: never outside ``bounds`` (default [0, 100]).  For fewer
+  than :data:`SMALL_SAMPLE` seeds it is the t-interval clipped to the bounds
+  (marked ``clipped``); from :data:`SMALL_SAMPLE` seeds on, the percentile
+  bootstrap (inside the range of the values, so inside the bounds).
 
 Randomness only comes from the ``rng`` argument (a ``numpy.random.Generator``
 or an int seed for ``numpy.random.default_rng``); it is required, so results
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy import stats as _sps
@@ -29,8 +35,20 @@ __all__ = [
     "mean_ci",
     "bootstrap_spearman_ci",
     "bootstrap_mean_ci",
+    "bounded_mean_ci",
+    "Interval",
+    "SMALL_SAMPLE",
+    "SHARE_BOUNDS",
     "as_generator",
 ]
+
+#: Below this many seeds a percentile bootstrap of the mean is not used: it can
+#: only span the range of so few values (for 2 seeds, the two values, which hold
+#: the mean about half the time, not 95%), so the t-interval is used, clipped.
+SMALL_SAMPLE = 5
+
+#: A share is a percentage of a memory's nodes.
+SHARE_BOUNDS = (0.0, 100.0)
 
 
 def as_generator(rng) -> np.random.Generator:
@@ -227,3 +245,67 @@ def bootstrap_mean_ci(values, n_boot: int = 2000, level: float = 0.95,
         boot[start:stop] = v[idx].mean(axis=1)
     lo, hi = _percentile_interval(boot, level)
     return m, lo, hi
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A mean over seeds with its confidence interval.
+
+    ``method`` is ``"t"`` (Student-t over seeds), ``"bootstrap"`` (percentile
+    bootstrap of the mean) or ``"single"`` (one seed: no interval, lo = hi =
+    mean); ``clipped`` says that the t-interval reached past the bounds and was
+    cut to them; ``n`` is the number of seeds.
+    """
+    mean: float
+    lo: float
+    hi: float
+    n: int
+    method: str
+    clipped: bool
+    level: float
+
+    @property
+    def small(self) -> bool:
+        """Fewer than :data:`SMALL_SAMPLE` seeds (but more than one): a wide band."""
+        return 1 < self.n < SMALL_SAMPLE
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def bounded_mean_ci(values, level: float = 0.95, method: str = "auto",
+                    bounds=SHARE_BOUNDS, rng=None, n_boot: int = 2000) -> Interval:
+    """Mean and confidence interval of a quantity bounded to ``bounds``.
+
+    ``method``: ``"t"`` -- the t-interval of :func:`mean_ci`, clipped to the
+    bounds; ``"bootstrap"`` -- :func:`bootstrap_mean_ci` (needs ``rng``);
+    ``"auto"`` -- ``"t"`` for fewer than :data:`SMALL_SAMPLE` values, else
+    ``"bootstrap"``.  ``bounds`` is ``(lo, hi)`` or None (no clipping); values
+    outside the bounds raise ``ValueError`` (a share % below 0 is a bug, not a
+    sample).  The returned interval always lies within the bounds.
+    """
+    level = _check_level(level)
+    v = _as_1d(values, "values")
+    if method not in ("auto", "t", "bootstrap"):
+        raise ValueError(f"method must be 'auto', 't' or 'bootstrap'; got {method!r}")
+    if bounds is not None:
+        b_lo, b_hi = (float(b) for b in bounds)
+        if not b_lo < b_hi:
+            raise ValueError(f"bounds must be (lo, hi) with lo < hi; got {bounds!r}")
+        if v.min() < b_lo or v.max() > b_hi:
+            raise ValueError(f"values must lie within bounds {bounds!r}; got "
+                             f"[{v.min()}, {v.max()}]")
+    n = v.size
+    if n == 1:
+        return Interval(float(v[0]), float(v[0]), float(v[0]), 1, "single", False, level)
+    if method == "auto":
+        method = "t" if n < SMALL_SAMPLE else "bootstrap"
+    if method == "bootstrap":
+        m, lo, hi = bootstrap_mean_ci(v, n_boot=n_boot, level=level, rng=rng)
+    else:
+        m, lo, hi = mean_ci(v, level)
+    clipped = False
+    if bounds is not None:
+        clipped = method == "t" and (lo < b_lo or hi > b_hi)
+        lo, hi = max(lo, b_lo), min(hi, b_hi)
+    return Interval(m, float(lo), float(hi), int(n), method, bool(clipped), level)

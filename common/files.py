@@ -1,0 +1,233 @@
+"""The one atomic writer of the project, and the rules for replacing an output directory.
+
+Every file the project writes goes through :func:`atomic_file`: it is written under a
+temporary name in its own directory, then renamed over its target, so a reader never
+sees half a file and an interrupted write leaves the old file (or none) behind. The
+helpers below it write bytes, text, JSON, npz, CSV, figures and copies that way.
+
+A whole output directory (a dataset, a run) is built the same way by
+:class:`StagedDirectory`: in a hidden ``.<name>.partial-<pid>`` beside it, renamed into
+place only when complete. :func:`check_output_dir` says whether a directory may be
+written or replaced at all: never the current directory, one of its parents, ``/`` or
+the home directory, and never a directory that holds anything but this program's own
+output of the same kind.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+import stat
+import tempfile
+import zipfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from common.errors import OutputError
+
+_FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+# ------------------------------------------------------------------ single files
+
+
+@contextmanager
+def atomic_file(path, mode: str = "wb"):
+    """Open a temporary file beside ``path``; on a clean exit it replaces ``path``.
+
+    On an exception the temporary file is removed and ``path`` is left as it was."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, mode, **({} if "b" in mode else {"newline": "", "encoding": "utf-8"})) as f:
+            yield f
+            f.flush()
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def write_bytes(path, data: bytes) -> Path:
+    with atomic_file(path, "wb") as f:
+        f.write(data)
+    return Path(path)
+
+
+def write_text(path, text: str) -> Path:
+    with atomic_file(path, "w") as f:
+        f.write(text)
+    return Path(path)
+
+
+def write_json(path, obj, indent: int = 1, sort_keys: bool = True) -> Path:
+    return write_text(path, json.dumps(obj, indent=indent, sort_keys=sort_keys, allow_nan=False) + "\n")
+
+
+def npz_bytes(arrays: dict) -> bytes:
+    """An uncompressed .npz with fixed zip timestamps: equal arrays give equal bytes
+    (numpy's ``savez`` stamps the current time into the archive)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        for name, array in arrays.items():
+            member = io.BytesIO()
+            a = np.asarray(array)
+            a = np.ascontiguousarray(a) if a.ndim else a  # C order; a 0-d array stays 0-d
+            np.lib.format.write_array(member, a, allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_FIXED_ZIP_TIME)
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def write_npz(path, arrays: dict) -> Path:
+    return write_bytes(path, npz_bytes(arrays))
+
+
+def write_csv(path, columns, rows) -> Path:
+    """``rows`` are dicts; ``columns`` their keys in order."""
+    with atomic_file(path, "w") as f:
+        w = csv.writer(f)
+        w.writerow(columns)
+        for row in rows:
+            w.writerow([row[c] for c in columns])
+    return Path(path)
+
+
+def write_figure(path, fig, **savefig) -> Path:
+    """A matplotlib figure as PNG (the caller closes the figure)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", **savefig)
+    return write_bytes(path, buf.getvalue())
+
+
+def copy_file(src, dst) -> Path:
+    with open(src, "rb") as f:
+        return write_bytes(dst, f.read())
+
+
+# ------------------------------------------------------------------ output directories
+
+
+MAX_MARKER_BYTES = 1 << 24  # a marker (manifest, result) larger than this is not ours
+
+
+def _is_own(path: Path, marker: str, fmt: str) -> bool:
+    try:
+        st = os.stat(path / marker)  # a regular file of sane size: never read a device or a FIFO
+        if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_MARKER_BYTES:
+            return False
+        doc = json.loads((path / marker).read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == fmt
+
+
+def protected_reason(path) -> str | None:
+    """Why ``path`` must never be replaced or filled, or None."""
+    if str(path) == "":
+        return "an empty path"
+    p = Path(path).resolve()
+    cwd = Path.cwd().resolve()
+    home = Path.home().resolve()
+    if p == Path(p.anchor):
+        return "the root directory"
+    if p == cwd or p in cwd.parents:
+        return "the current directory" if p == cwd else "a parent of the current directory"
+    if p == home or p in home.parents:
+        return "the home directory" if p == home else "a parent of the home directory"
+    return None
+
+
+def check_output_dir(path, *, marker: str, fmt: str, what: str, option: str = "--out",
+                     replace: bool = False, fix: str = "pass --force to replace it") -> str:
+    """Whether ``path`` may receive this program's output of kind ``fmt``.
+
+    Returns ``"new"`` (missing or empty), ``"own"`` (an earlier output of the same kind,
+    recognised by ``marker`` holding ``{"format": fmt}``). Raises :class:`OutputError`
+    for a protected path, a file, a directory holding anything else, or an own output
+    that ``replace`` does not allow to be replaced."""
+    reason = protected_reason(path)
+    if reason:
+        raise OutputError(f"{option} {str(path)!r} is {reason}: give a new directory for the {what}")
+    p = Path(path)
+    if not p.exists():
+        return "new"
+    if not p.is_dir():
+        raise OutputError(f"{option} {p} is a file, not a directory: give a new directory for the {what}")
+    if not any(p.iterdir()):
+        return "new"
+    if not _is_own(p, marker, fmt):
+        raise OutputError(f"{option} {p} already holds files that are not a {what} of this program: "
+                          f"it is left untouched; give a new or empty directory")
+    if not replace:
+        raise OutputError(f"{option} {p} already holds a {what}: {fix}, or choose another {option}")
+    return "own"
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+class StagedDirectory:
+    """A directory built beside its target and renamed into place when complete.
+
+    ``with StagedDirectory(out) as tmp: ...`` writes into ``tmp``; on a clean exit the
+    target is replaced (``replace=True``: an earlier output goes only after the new one
+    is complete) or created. The final rename fails if another writer got there first,
+    so two concurrent writers never both succeed. On an exception ``tmp`` goes and the
+    target is left as it was."""
+
+    def __init__(self, out, replace: bool = False, option: str = "--out"):
+        self.shown = Path(out)
+        self.out = Path(os.path.realpath(out))  # through a symlink: replace what it points to
+        self.replace = replace
+        self.option = option
+        self.tmp = None
+
+    def __enter__(self) -> Path:
+        try:
+            self.out.parent.mkdir(parents=True, exist_ok=True)
+            self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-{os.getpid()}-", dir=self.out.parent))
+            os.chmod(self.tmp, 0o777 & ~_umask())
+        except OSError as exc:
+            raise OutputError(f"cannot write beside {self.option} {self.shown} ({exc.strerror}): "
+                              f"choose a writable directory") from None
+        return self.tmp
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        if kind is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            return False
+        self.commit()
+        return False
+
+    def commit(self) -> None:
+        out = self.out
+        old = None
+        if out.exists() and self.replace and out.is_dir() and any(out.iterdir()):
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-{os.getpid()}-", dir=out.parent))
+            os.rmdir(old)
+            os.rename(out, old)
+        elif out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
+        try:
+            os.rename(self.tmp, out)  # fails when another writer has created ``out`` since
+        except OSError as exc:
+            if old is not None:
+                os.rename(old, out)
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            raise OutputError(f"{self.option} {self.shown} was written by another process meanwhile "
+                              f"({exc.strerror}): this output was not kept; choose another {self.option}") from None
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)

@@ -1,0 +1,120 @@
+"""Strict reading of JSON documents (a dataset's manifest, its config) into typed values.
+
+Every check raises :class:`common.errors.SchemaError` with one line naming the dotted
+key (``config.camera.width``) and what it must be. :func:`dataclass_from_dict` reads a
+frozen config dataclass from its ``to_dict()``: every field present, none unknown, each
+of its declared type (``int``, ``float``, ``bool``, ``str``, ``tuple[int, ...]``,
+``tuple[float, float]`` or a nested config dataclass).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+
+from common.errors import SchemaError
+
+
+def describe(value) -> str:
+    """``'120' (a string)``: a value and its JSON type, for messages."""
+    kinds = {bool: "true/false", int: "a whole number", float: "a number", str: "a string",
+             list: "a list", dict: "an object", type(None): "null"}
+    if isinstance(value, (list, dict)):
+        return f"{kinds[type(value)]} of {len(value)}"
+    if value is None:
+        return "null"
+    text = repr(value)
+    if len(text) > 40:
+        text = text[:37] + "..."
+    return f"{text} ({kinds.get(type(value), type(value).__name__)})"
+
+
+def is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def require_object(value, where: str) -> dict:
+    if not isinstance(value, dict):
+        raise SchemaError(f"{where} must be a JSON object, got {describe(value)}")
+    return value
+
+
+def require_keys(d: dict, where: str, required, optional=()) -> None:
+    """Every ``required`` key present and no key outside ``required`` and ``optional``."""
+    known = list(required) + list(optional)
+    unknown = sorted(set(d) - set(known), key=str)
+    if unknown:
+        raise SchemaError(f"{_key(where, unknown[0])} is not a known key (known: {', '.join(known)})")
+    missing = [k for k in required if k not in d]
+    if missing:
+        raise SchemaError(f"{_key(where, missing[0])} is missing")
+
+
+def require_int(value, where: str, minimum: int | None = None) -> int:
+    if not is_int(value):
+        raise SchemaError(f"{where} must be a whole number, got {describe(value)}")
+    if minimum is not None and value < minimum:
+        raise SchemaError(f"{where} must be at least {minimum}, got {value}")
+    return value
+
+
+def require_number(value, where: str) -> float:
+    if not is_number(value) or not math.isfinite(value):
+        raise SchemaError(f"{where} must be a finite number, got {describe(value)}")
+    return value
+
+
+def require_str(value, where: str) -> str:
+    if not isinstance(value, str):
+        raise SchemaError(f"{where} must be a string, got {describe(value)}")
+    return value
+
+
+def require_list(value, where: str, length: int | None = None) -> list:
+    if not isinstance(value, list):
+        raise SchemaError(f"{where} must be a JSON list, got {describe(value)}")
+    if length is not None and len(value) != length:
+        raise SchemaError(f"{where} must hold {length} values, got {len(value)}")
+    return value
+
+
+def _key(where: str, key) -> str:
+    return f"{where}.{key}" if where else str(key)
+
+
+def _read(tp, value, where: str):
+    """``value`` (from JSON) as the Python value of annotation ``tp``."""
+    if dataclasses.is_dataclass(tp):
+        return dataclass_from_dict(tp, value, where)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SchemaError(f"{where} must be true or false, got {describe(value)}")
+        return value
+    if tp is int:
+        return require_int(value, where)
+    if tp is float:
+        return float(require_number(value, where))
+    if tp is str:
+        return require_str(value, where)
+    if typing.get_origin(tp) is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            items = require_list(value, where)
+            return tuple(_read(args[0], v, f"{where}[{i}]") for i, v in enumerate(items))
+        items = require_list(value, where, length=len(args))
+        return tuple(_read(t, v, f"{where}[{i}]") for i, (t, v) in enumerate(zip(args, items)))
+    raise TypeError(f"{where}: no reader for fields of type {tp!r}")  # a programming error
+
+
+def dataclass_from_dict(cls, d, where: str):
+    """An instance of dataclass ``cls`` from its JSON object ``d``, strictly (see the module)."""
+    d = require_object(d, where)
+    fields = [f.name for f in dataclasses.fields(cls)]
+    require_keys(d, where, fields)
+    hints = typing.get_type_hints(cls)
+    return cls(**{name: _read(hints[name], d[name], _key(where, name)) for name in fields})

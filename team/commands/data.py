@@ -1,0 +1,65 @@
+"""``robot-team dataset`` and ``robot-team verify``: record a patrol, check it regenerates."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from sim.config import CameraConfig, SimConfig, parse_size
+from sim.dataset import record, verify
+from team.commands.options import add_jobs, add_quiet, finite, int_list, positive, whole
+
+
+def sim_config(args) -> SimConfig:
+    w, h = parse_size(args.size)
+    camera = CameraConfig(width=w, height=h, gl=args.gl, shadows=args.shadows, multisample=args.multisample)
+    config = SimConfig(seed=args.seed, robots=tuple(args.robots), frames=args.frames, fps=args.fps, camera=camera)
+    config.validate()
+    return config
+
+
+def cmd_dataset(args) -> int:
+    config = sim_config(args)
+    out = record(config, Path(args.out), jobs=args.jobs, force=args.force, progress=not args.quiet)
+    print(f"dataset written to {out}: {config.frames} frames x {len(config.robots)} robots "
+          f"(look at {out / 'contact_sheet.png'} and {out / 'map.png'})")
+    return 0
+
+
+def cmd_verify(args) -> int:
+    problems = verify(Path(args.dir), jobs=args.jobs, progress=not args.quiet)
+    if problems:
+        for line in problems:
+            print(line, file=sys.stderr)
+        print(f"verify failed: {len(problems)} robot stream(s) differ from their regeneration", file=sys.stderr)
+        return 1
+    print(f"{args.dir}: every robot's frames are identical to a fresh regeneration from the manifest")
+    return 0
+
+
+def add_sim_options(p, frames_default=2500):
+    p.add_argument("--seed", type=whole("--seed", 0), default=0, help="run seed: derives every random stream (default 0)")
+    p.add_argument("--frames", type=positive("--frames"), default=frames_default,
+                   help=f"frames per robot (default {frames_default})")
+    p.add_argument("--robots", type=int_list("--robots"), default=[1, 2, 3, 4, 5], help="robot ids, e.g. 1,2,3 (default all five)")
+    p.add_argument("--size", default="320x240", help="render size WxH before preprocessing to 80x60 (default 320x240)")
+    p.add_argument("--fps", type=finite("--fps"), default=10.0, help="frames per second of simulated time (default 10)")
+    p.add_argument("--gl", default="egl", choices=["egl", "osmesa"], help="headless GL backend (default egl)")
+    p.add_argument("--shadows", action="store_true", help="render shadows (25-30x slower on a software renderer)")
+    p.add_argument("--multisample", action="store_true", help="multisampled rendering (slower)")
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("dataset", help="record the headless patrol into a dataset directory")
+    p.add_argument("--out", required=True, help="dataset directory to create")
+    add_sim_options(p)
+    p.add_argument("--jobs", type=positive("--jobs"), default=None, help="processes to render with (default: up to 2)")
+    p.add_argument("--force", action="store_true", help="replace an existing dataset at --out (only a dataset)")
+    add_quiet(p)
+    p.set_defaults(func=cmd_dataset, paths=("out",))
+
+    p = sub.add_parser("verify", help="regenerate a dataset from its manifest and compare")
+    p.add_argument("dir", help="dataset directory")
+    p.add_argument("--jobs", type=positive("--jobs"), default=None)
+    add_quiet(p)
+    p.set_defaults(func=cmd_verify, paths=("dir",))

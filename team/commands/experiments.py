@@ -1,0 +1,82 @@
+"""``sweep``, ``reproduce`` and ``demo``: the paper's section 4, resumable."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from sim.dataset import open_dataset
+from team.commands.options import add_quiet, int_list, positive
+from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce
+from team.experiments.sweep import check_dataset_fits, curves, grid_specs, prepare_out, run_specs, write_tables
+
+DEFAULT_JOBS = os.cpu_count() or 1
+
+
+def cmd_sweep(args) -> int:
+    ds = open_dataset(args.dataset)
+    rounds = args.rounds or ds.frames
+    specs = grid_specs(args.teams, args.periods, args.seeds, rounds, prefix="sweep", loop=args.loop,
+                       frame_skip=args.frame_skip)
+    check_dataset_fits(ds, rounds, args.loop, args.teams)
+    out = prepare_out(Path(args.out), "sweep")
+    start = time.perf_counter()
+    results = run_specs(ds, out, specs, jobs=args.jobs, progress=not args.quiet, desc="sweep")
+    robots_csv, teams_csv = write_tables(out, results, specs)
+    print(f"{len(specs)} runs ({sum(len(s.team) for s in specs)} memories) in {time.perf_counter() - start:.1f} s: "
+          f"{robots_csv}, {teams_csv}")
+    for n, (periods, share) in curves(results, specs).items():
+        means = ", ".join(f"p{int(p)} {m:.1f}" for p, m in zip(periods, share.mean(axis=0)))
+        print(f"  team of {n}: mean share % over {share.shape[0]} seed(s): {means}")
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    start = time.perf_counter()
+    out = reproduce(Path(args.out), Scale(seeds=args.seeds), jobs=args.jobs, progress=not args.quiet)
+    timings = json.loads((out / "timings.json").read_text())
+    print(f"reproduced in {time.perf_counter() - start:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in timings.items())})")
+    print(f"report: {out / 'report.md'}; Figure 5: {out / 'figure5.png'}; fits: {out / 'fits.json'}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    start = time.perf_counter()
+    out = reproduce(Path(args.out), DEMO_SCALE, jobs=args.jobs, progress=not args.quiet, name="demo")
+    print(f"demo finished in {time.perf_counter() - start:.0f} s. Look at:")
+    print(f"  {out / 'report.md'}              our numbers beside the paper's")
+    print(f"  {out / 'figure5.png'}            share % against sharing period (paper's Figure 5)")
+    print(f"  {out / 'dataset' / 'contact_sheet.png'}  what the five cameras see")
+    print(f"  {out / 'runs' / 'figures_n5_p15'}/robot3_memory.png  a memory graph (paper's Figure 1)")
+    return 0
+
+
+def add_commands(sub) -> None:
+    jobs_help = f"worker processes (default {DEFAULT_JOBS}: all cores)"
+    p = sub.add_parser("sweep", help="every team size x period x seed on a dataset (resumable)")
+    p.add_argument("dataset")
+    p.add_argument("--out", required=True)
+    p.add_argument("--teams", type=int_list("--teams"), default=list(PAPER_TEAMS), help="team sizes (default 2,3,4,5)")
+    p.add_argument("--periods", type=int_list("--periods"), default=list(PAPER_PERIODS), help="periods (default 5,15,...,55)")
+    p.add_argument("--seeds", type=positive("--seeds"), default=1, help="learning seeds per configuration (default 1)")
+    p.add_argument("--rounds", type=positive("--rounds"), default=None, help="rounds per run (default: the dataset's frames)")
+    p.add_argument("--loop", action="store_true", help="replay the patrol for runs longer than the dataset")
+    p.add_argument("--frame-skip", action="store_true", help="the paper's optional frame skipping")
+    p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
+    add_quiet(p)
+    p.set_defaults(func=cmd_sweep, paths=("dataset", "out"))
+
+    p = sub.add_parser("reproduce", help="the paper's section 4: dataset, grid, fine sweep, fits, figures, report")
+    p.add_argument("--out", required=True)
+    p.add_argument("--seeds", type=positive("--seeds"), default=5, help="learning seeds per configuration (default 5)")
+    p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
+    add_quiet(p)
+    p.set_defaults(func=cmd_reproduce, paths=("out",))
+
+    p = sub.add_parser("demo", help="the reproduce pipeline at a small scale (a few minutes)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
+    add_quiet(p)
+    p.set_defaults(func=cmd_demo, paths=("out",))

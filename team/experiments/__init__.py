@@ -1,0 +1,10 @@
+"""The experiments on top of the algorithm; the algorithm (``team.team``) never imports them.
+
+- ``run``: one team run into a run directory (memories, ``result.json``, figures), and
+  reading a run back;
+- ``observers``: what is measured while a team learns (share trace, flows of foreign
+  nodes, message log), as observers of the team;
+- ``sweep``: run specs, the resumable parallel runner, the CSV tables;
+- ``reproduce``: the paper's section 4 (and the demo at a small scale);
+- ``report``, ``fits``, ``stats``, ``plots``, ``figures``: the analysis and its pictures.
+"""

@@ -1,0 +1,104 @@
+"""What the experiments measure while a team learns, as observers of the team
+(:class:`team.team.TeamObserver`): the share measures over the rounds, the flows of
+foreign nodes input by input, and every broadcast keyframe. None of them changes what
+the robots learn; a run without them pays nothing for them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from team.team import Team, TeamConfig, TeamObserver, share_percent, source_name
+
+
+class ShareTrace(TeamObserver):
+    """Node count and share % of every robot, and the team's share %, every ``every``
+    rounds and at the last round."""
+
+    def __init__(self, config: TeamConfig, every: int = 10):
+        self.every = every
+        self.rounds = config.rounds
+        self.trace = {"round": [], "team_share_percent": [],
+                      "robots": {source_name(r): {"nodes": [], "share_percent": []} for r in config.members}}
+
+    def after_round(self, team: Team) -> None:
+        if team.round % self.every and team.round != self.rounds:
+            return
+        self.trace["round"].append(team.round)
+        self.trace["team_share_percent"].append(share_percent(team.robots))
+        for robot in team.robots:
+            x, z = robot.share()
+            self.trace["robots"][robot.name]["nodes"].append(z)
+            self.trace["robots"][robot.name]["share_percent"].append(100.0 * x / z)
+
+    def late_mean(self, values, fraction: float = 0.2) -> float:
+        """Mean of a traced series over the last ``fraction`` of the rounds."""
+        rounds = np.asarray(self.trace["round"])
+        values = np.asarray(values, dtype=float)
+        keep = rounds > self.rounds * (1.0 - fraction)
+        return float(values[keep].mean()) if keep.any() else float(values[-1])
+
+
+class MessageLog(TeamObserver):
+    """Every broadcast keyframe, in the order sent."""
+
+    def __init__(self):
+        self.messages = []
+
+    def on_broadcast(self, robot, message) -> None:
+        self.messages.append(message)
+
+
+FLOW_KEYS = ("own_inputs", "keyframe_inputs", "own_taken_over", "foreign_overwritten", "foreign_won_back",
+             "foreign_won_back_by_echo", "foreign_net_structural")
+
+
+class ForeignFlows(TeamObserver):
+    """How the foreign part of each sighted memory moves, input by input.
+
+    An input's winner moves its provenance by eps_b towards the input's (the GNG's
+    rule), so the winner's dominant source before and after says whether a keyframe took
+    over an own node, or an own frame won a foreign node back. An echo is a keyframe that
+    a teammate relays from this robot, provenance and all, turning a foreign node back
+    into an own one. The rest of the change in foreign nodes is structural: nodes
+    inserted between foreign parents are born foreign, isolated nodes die (Algorithm 1).
+    """
+
+    def __init__(self, config: TeamConfig):
+        self.counts = {source_name(r): dict.fromkeys(FLOW_KEYS, 0) for r in config.team}
+        self._own_q = {}
+        for k, r in enumerate(config.team):
+            q = np.zeros(len(config.sources))
+            q[k] = 1.0
+            self._own_q[source_name(r)] = q
+        self._before = None
+
+    def before_input(self, robot, x, q, kind) -> None:
+        if robot.blind:
+            return
+        mem = robot.memory
+        _, p_old = mem.winner(x)
+        self._before = (p_old.astype(np.float64), mem.n_skipped_, robot.share()[0])
+
+    def after_input(self, robot, x, q, kind) -> None:
+        if robot.blind:
+            return
+        p_old, skipped, foreign_before = self._before
+        mem = robot.memory
+        s = self.counts[robot.name]
+        s[f"{kind}_inputs"] += 1
+        if mem.n_skipped_ != skipped:
+            return
+        delta = robot.share()[0] - foreign_before
+        own = robot.sources.index(robot.name)
+        q = self._own_q[robot.name] if isinstance(q, str) else np.asarray(q, dtype=np.float64)
+        p_new = p_old + mem.params.eps_b * (q - p_old)
+        was_own, is_own = int(np.argmax(p_old)) == own, int(np.argmax(p_new)) == own
+        by_winner = int(was_own and not is_own) - int((not was_own) and is_own)
+        if kind == "keyframe":
+            s["own_taken_over"] += was_own and not is_own
+            s["foreign_overwritten"] += not was_own
+            s["foreign_won_back_by_echo"] += (not was_own) and is_own
+        else:
+            s["foreign_won_back"] += (not was_own) and is_own
+        s["foreign_net_structural"] += delta - by_winner

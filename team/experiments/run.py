@@ -1,0 +1,278 @@
+"""One team run, start to finish: learn, measure, write memories, result and figures.
+
+Outputs in the run directory (DESIGN.md, "File formats"):
+
+- ``robot<i>_memory.npz`` per robot (``robot6_memory.npz`` is the blind robot's);
+- ``result.json``: team, period, seed, blind, per robot id, area, nodes (z), not_own
+  (x), the three share measures (``share_percent``: the paper's x(i)/z(i);
+  ``teammate_percent``: nodes whose largest provenance component is a teammate;
+  ``noise_percent``: nodes dominated by the random start) and the late-window mean,
+  appearance labels of every node and their agreement with provenance; the team's
+  means of the measures; the trace over the rounds; the config, the run options and
+  the dataset's identity, so that ``robot-team rerun`` repeats the run from it;
+- figures (unless disabled): each robot's memory graph, a montage of its keyframes,
+  node count and share % over the rounds.
+
+The directory is built beside its target and renamed into place when complete
+(:class:`common.files.StagedDirectory`): a directory with a result.json is a complete
+run, and an earlier run in its place is replaced only by a complete new one.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from common.errors import SchemaError
+from common.files import StagedDirectory, check_output_dir, write_json, write_npz
+from memory import NOISE_SOURCE, draw_memory, load_memory_arrays
+from sim.config import ROBOT_AREAS
+from team.experiments.figures import keyframe_montage
+from team.experiments.observers import FLOW_KEYS, ForeignFlows, MessageLog, ShareTrace
+from team.experiments.plots import plot_series
+from team.team import Team, TeamConfig, team_shares
+
+RESULT_FORMAT = "robot-team-result"
+RESULT_FORMAT_VERSION = 2
+APPEARANCE_STRIDE = 5  # reference frames for appearance labels: every 5th (0.5 s apart)
+SHARE_MEASURES = ("share_percent", "teammate_percent", "noise_percent")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How a run is observed and written; none of it changes what the robots learn."""
+    figures: bool = True
+    instrument: bool = False     # count the flows of foreign nodes input by input
+    log_messages: bool = False   # write every broadcast keyframe to messages.npz
+    trace_every: int = 10        # rounds between samples of node count and share %
+
+    def to_dict(self) -> dict:
+        return {"figures": self.figures, "instrument": self.instrument, "log_messages": self.log_messages,
+                "trace_every": self.trace_every}
+
+    @classmethod
+    def from_dict(cls, d, where: str = "run") -> "RunOptions":
+        if not isinstance(d, dict) or set(d) != set(cls().to_dict()):
+            raise SchemaError(f"{where} must hold exactly {', '.join(cls().to_dict())}, got {d!r}")
+        for key in ("figures", "instrument", "log_messages"):
+            if not isinstance(d[key], bool):
+                raise SchemaError(f"{where}.{key} must be true or false, got {d[key]!r}")
+        if not isinstance(d["trace_every"], int) or isinstance(d["trace_every"], bool) or d["trace_every"] <= 0:
+            raise SchemaError(f"{where}.trace_every must be a positive whole number, got {d['trace_every']!r}")
+        return cls(**d)
+
+
+class AppearanceReference:
+    """The recorded frames that appearance labels are taken from (every 5th of each robot),
+    flattened to float32 once per run, with their areas and squared norms."""
+
+    def __init__(self, recorded: dict):
+        refs, areas = [], []
+        for rid, frames in sorted(recorded.items()):
+            sub = np.asarray(frames)[::APPEARANCE_STRIDE]
+            refs.append(sub.reshape(len(sub), -1).astype(np.float32) / np.float32(255.0))
+            areas += [ROBOT_AREAS[rid]] * len(sub)
+        self.frames = np.vstack(refs)
+        self.areas = areas
+        self.sq = np.einsum("ij,ij->i", self.frames, self.frames)
+
+    def labels(self, weights: np.ndarray) -> tuple[list[str], np.ndarray]:
+        """Area of the nearest recorded frame for each node, and the RMS pixel distance to it."""
+        d2 = self.sq[None, :] - 2.0 * weights @ self.frames.T + np.einsum("ij,ij->i", weights, weights)[:, None]
+        nearest = np.argmin(d2, axis=1)
+        rms = np.sqrt(np.maximum(d2[np.arange(len(weights)), nearest], 0.0) / weights.shape[1])
+        return [self.areas[k] for k in nearest], rms
+
+
+def provenance_area(source: str) -> str:
+    if source == NOISE_SOURCE:
+        return NOISE_SOURCE
+    return ROBOT_AREAS[int(source.removeprefix("robot"))]
+
+
+def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference) -> dict:
+    shares = robot.shares()
+    mem = robot.memory
+    prov = mem.provenance_
+    dominant = mem.dominant_source()
+    appearance, rms = reference.labels(mem.weights_)
+    labels, agree, counted = [], 0, 0
+    for i in range(shares["nodes"]):
+        src = robot.sources[dominant[i]]
+        area = provenance_area(src)
+        labels.append({"node": i, "provenance": src, "provenance_weight": round(float(prov[i, dominant[i]]), 4),
+                       "provenance_area": area, "appearance": appearance[i], "rms_distance": round(float(rms[i]), 4)})
+        if src != NOISE_SOURCE:
+            counted += 1
+            agree += area == appearance[i]
+    return {
+        "id": robot.id,
+        "name": robot.name,
+        "area": None if robot.blind else ROBOT_AREAS[robot.id],
+        "blind": robot.blind,
+        **shares,
+        "share_percent_late": trace.late_mean(trace.trace["robots"][robot.name]["share_percent"]),
+        "clusters": len(mem.clusters()),
+        "composition": robot.composition(),
+        "keyframes_received": robot.received,
+        "appearance_agreement": (agree / counted) if counted else None,
+        "appearance_counted": counted,
+        "node_labels": labels,
+    }
+
+
+def check_run_dir(out, replace: bool, option: str = "--out") -> str:
+    """May ``out`` receive a run? (an earlier run is replaced only with ``replace``)."""
+    return check_output_dir(out, marker="result.json", fmt=RESULT_FORMAT, what="run", option=option,
+                            replace=replace)
+
+
+def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOptions(), progress: bool = True,
+             extra: dict | None = None, replace: bool = True, owned: bool = False) -> dict:
+    """Run the team on ``source`` and write everything into ``out``; returns the result.
+
+    ``replace`` lets a complete earlier run at ``out`` be replaced; ``owned`` says that
+    ``out`` lies in this program's own output (a sweep's ``runs/``), where whatever is
+    there (a damaged or mismatched run) is replaced once the new run is complete."""
+    out = Path(out)
+    if not owned:
+        check_run_dir(out, replace=replace)
+    trace = ShareTrace(config, options.trace_every)
+    observers = [trace]
+    flows = ForeignFlows(config) if options.instrument else None
+    log = MessageLog() if options.log_messages else None
+    observers += [o for o in (flows, log) if o is not None]
+    team = Team(config, observers=observers)
+    team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
+    reference = AppearanceReference(source.recorded())  # built once, used for every robot
+    robots = [robot_summary(r, trace, reference) for r in team.robots]
+    sighted = [r for r in robots if not r["blind"]]
+    means = team_shares(team.robots)
+    result = {
+        "format": RESULT_FORMAT,
+        "format_version": RESULT_FORMAT_VERSION,
+        "team": list(config.team),
+        "period": config.period,
+        "seed": config.seed,
+        "blind": config.blind,
+        "rounds": config.rounds,
+        "source": source.kind,
+        "config": config.to_dict(),
+        "run": options.to_dict(),
+        "robots": robots,
+        "team_share_percent": means["share_percent"],
+        "team_teammate_percent": means["teammate_percent"],
+        "team_noise_percent": means["noise_percent"],
+        "team_share_percent_late": trace.late_mean(trace.trace["team_share_percent"]),
+        "appearance_agreement": _pooled_agreement(sighted),
+        "keyframes_sent": team.bus.sent,
+        "trace": trace.trace,
+        **(extra or {}),
+    }
+    if flows is not None:
+        for summary in robots:
+            if not summary["blind"]:
+                summary["dynamics"] = dict(flows.counts[summary["name"]])
+    with StagedDirectory(out, replace=replace or owned) as tmp:
+        if log is not None:
+            write_messages(tmp / "messages.npz", log.messages)
+        for robot in team.robots:
+            robot.memory.save(tmp / f"{robot.name}_memory.npz", own=robot.own)
+        if options.figures:
+            write_figures(team, trace, result, tmp)
+        write_json(tmp / "result.json", result)
+    return result
+
+
+def write_messages(path: Path, messages) -> None:
+    """Every broadcast of a run as plain arrays: sender, round, image, provenance."""
+    write_npz(path, {
+        "sender": np.array([m.sender for m in messages], dtype="U16"),
+        "round": np.array([m.round for m in messages], dtype=np.int64),
+        "image": np.array([m.vector() for m in messages], dtype=np.float32).reshape(len(messages), -1),
+        "provenance": np.array([m.provenance for m in messages], dtype=np.float64).reshape(len(messages), -1),
+        "sources": np.array(messages[0].sources if messages else [], dtype="U16"),
+    })
+
+
+def _pooled_agreement(robots) -> float | None:
+    counted = sum(r["appearance_counted"] for r in robots)
+    if not counted:
+        return None
+    return sum(r["appearance_agreement"] * r["appearance_counted"] for r in robots if r["appearance_counted"]) / counted
+
+
+def write_figures(team: Team, trace: ShareTrace, result: dict, out: Path) -> list[str]:
+    """The run's figures; returns their file names."""
+    names = []
+    for robot in team.robots:
+        label = "blind robot" if robot.blind else f"{robot.name} ({ROBOT_AREAS[robot.id]})"
+        draw_memory(robot.memory, out / f"{robot.name}_memory.png", own=robot.own or None,
+                    title=f"{label}: {robot.memory.n_nodes_} nodes, team {result['team']}, period {result['period']}")
+        keyframe_montage(robot.memory, out / f"{robot.name}_keyframes.png", title=f"{label}: one keyframe per cluster")
+        names += [f"{robot.name}_memory.png", f"{robot.name}_keyframes.png"]
+    t = trace.trace
+    rounds = t["round"]
+    plot_series({r.name + (" (blind)" if r.blind else ""): (rounds, t["robots"][r.name]["nodes"]) for r in team.robots},
+                out / "nodes_over_rounds.png", "round", "nodes in memory", "Memory size over the rounds")
+    series = {r.name + (" (blind)" if r.blind else ""): (rounds, t["robots"][r.name]["share_percent"]) for r in team.robots}
+    series["team (sighted mean)"] = (rounds, t["team_share_percent"])
+    plot_series(series, out / "share_over_rounds.png", "round", "share % (nodes not from own camera)",
+                f"Share percentage over the rounds (period {result['period']})")
+    return names + ["nodes_over_rounds.png", "share_over_rounds.png"]
+
+
+_NUMBER_KEYS = ("nodes", "not_own") + SHARE_MEASURES
+
+
+def load_result(run_dir: Path) -> dict | None:
+    """The result of a complete run, or None for a missing, half-written or damaged one
+    (a result.json that does not parse or has mistyped values, a memory file that is
+    missing or does not load)."""
+    run_dir = Path(run_dir)
+    try:
+        result = json.loads((run_dir / "result.json").read_text())
+    except (OSError, ValueError):
+        return None
+    try:
+        check_result(result, run_dir / "result.json")
+        for r in result["robots"]:
+            load_memory_arrays(run_dir / f"{r['name']}_memory.npz")
+    except (SchemaError, ValueError, OSError):
+        return None
+    return result
+
+
+def check_result(result, path) -> None:
+    """A result.json's shape: the keys the analyses read, each of its type (SchemaError names it)."""
+    def need(cond, key, what):
+        if not cond:
+            raise SchemaError(f"{path}: {key} {what}")
+
+    need(isinstance(result, dict), "the document", "must be a JSON object")
+    need(result.get("format") == RESULT_FORMAT, "format", f"must be {RESULT_FORMAT!r}")
+    need(result.get("format_version") == RESULT_FORMAT_VERSION, "format_version",
+         f"must be {RESULT_FORMAT_VERSION} (a run of another version of this program: run it again)")
+    for key in ("config", "run", "robots", "trace"):
+        need(key in result, key, "is missing")
+    TeamConfig.from_dict(result["config"], where=f"{path}: config")
+    RunOptions.from_dict(result["run"], where=f"{path}: run")
+    need(isinstance(result["robots"], list) and result["robots"], "robots", "must be a non-empty list")
+    for k, r in enumerate(result["robots"]):
+        need(isinstance(r, dict), f"robots[{k}]", "must be an object")
+        need(isinstance(r.get("name"), str) and r["name"].startswith("robot") and r["name"][5:].isdigit(),
+             f"robots[{k}].name", "must be robot<id>")
+        for key in _NUMBER_KEYS:
+            v = r.get(key)
+            need(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v),
+                 f"robots[{k}].{key}", f"must be a number, got {v!r}")
+    for key in ("team_share_percent", "team_teammate_percent", "team_noise_percent", "team_share_percent_late"):
+        v = result.get(key)
+        need(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v), key,
+             f"must be a number, got {v!r}")
+
+
+__all__ = ["run_team", "load_result", "check_result", "RunOptions", "FLOW_KEYS"]

@@ -1,0 +1,346 @@
+"""Many team runs on one recorded dataset: run specs, the resumable parallel runner, tables.
+
+- A :class:`RunSpec` is one run of an experiment; its directory is ``runs/<name>``.
+- :func:`run_specs` runs every spec that is not already complete, on a pool of
+  worker processes. A run counts as complete only when its ``result.json`` and memory
+  files load and its recorded spec matches the new one in every setting that changes
+  its result (the dataset's identity, by its manifest's checksum rather than its path,
+  team, period, seed, rounds, loop, frame skip, GNG parameters, blind, what is measured
+  and the format version); any other run in its place is redone, and replaced only
+  when the new one is complete.
+- Stopping: Ctrl-C or SIGTERM stops the workers at once (they ignore SIGINT, and are
+  terminated by the main process); a worker whose main process dies (even by SIGKILL)
+  exits too, by a parent-death signal, so no worker goes on alone.
+- :func:`write_tables`: ``results.csv`` (one row per robot per run) and ``teams.csv``
+  (one row per run).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import re
+import shutil
+import signal
+import threading
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from common.errors import InputError
+from common.files import check_output_dir, write_csv, write_json
+from memory import GNGParams
+from sim.dataset import open_dataset
+from team.experiments.run import RESULT_FORMAT_VERSION, RunOptions, load_result, run_team
+from team.sources import DatasetSource
+from team.team import TeamConfig
+
+EXPERIMENT_MARKER = "robot-team.json"
+EXPERIMENT_FORMAT = "robot-team-experiment"
+
+
+class SweepError(InputError):
+    """A sweep's settings or output directory cannot be used; the message says how to fix it."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One team run of an experiment; ``name`` is its directory under ``runs/``."""
+    name: str
+    team: tuple
+    period: int
+    seed: int
+    rounds: int
+    loop: bool = False
+    frame_skip: bool = False
+    blind: bool = False
+    figures: bool = False
+    instrument: bool = False
+    log_messages: bool = False
+    tags: dict = field(default_factory=dict)
+
+    def config(self) -> TeamConfig:
+        return TeamConfig(team=tuple(self.team), period=self.period, blind=self.blind, seed=self.seed,
+                          rounds=self.rounds, gng=gng_params(self.frame_skip))
+
+    def options(self) -> RunOptions:
+        return RunOptions(figures=self.figures, instrument=self.instrument, log_messages=self.log_messages)
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "team": list(self.team)}
+
+
+def gng_params(frame_skip: bool) -> GNGParams:
+    """The paper's GNG parameters, with its optional frame skipping on or off."""
+    return GNGParams(skip_same_winner=True) if frame_skip else GNGParams()
+
+
+def team_of(size: int) -> tuple:
+    if size not in (1, 2, 3, 4, 5):
+        raise SweepError(f"unknown team size {size}: the campus has robots 1-5, so sizes are 1-5")
+    return tuple(range(1, size + 1))
+
+
+def dataset_identity(ds) -> str:
+    """A dataset's identity: the checksum of its manifest, which holds every file's checksum."""
+    return hashlib.sha256((Path(ds.path) / "manifest.json").read_bytes()).hexdigest()
+
+
+def dataset_record(ds, loop: bool) -> dict:
+    return {"path": str(ds.path), "seed": ds.manifest["seed"], "frames": ds.frames, "loop": loop,
+            "manifest_sha256": dataset_identity(ds)}
+
+
+def _identity(spec: RunSpec, dataset_sha: str) -> dict:
+    """Everything that changes a run's result: the spec but its name and tags, the dataset, the format."""
+    d = spec.to_dict()
+    d.pop("name")
+    d.pop("tags")
+    d["gng"] = gng_params(spec.frame_skip).to_dict()
+    return {"spec": d, "dataset": dataset_sha, "format_version": RESULT_FORMAT_VERSION}
+
+
+def _recorded_identity(result: dict) -> dict | None:
+    try:
+        spec = dict(result["spec"])
+        spec.pop("name", None)
+        spec.pop("tags", None)
+        spec["gng"] = result["config"]["gng"]
+        return {"spec": spec, "dataset": result["dataset"]["manifest_sha256"],
+                "format_version": result["format_version"]}
+    except (KeyError, TypeError):
+        return None
+
+
+# ------------------------------------------------------------------ workers
+
+
+def _die_with_parent(parent: int) -> None:
+    """Pool initializer: ignore Ctrl-C (the main process stops the pool), and exit when
+    the main process ``parent`` dies, even by SIGKILL (Linux's parent-death signal, and a
+    watcher), including before this worker got here."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch():
+        while True:
+            threading.Event().wait(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+_DATASETS = {}  # per worker process: each dataset is read and checked once, not once per run
+
+
+def _dataset(path: str):
+    key = (path, os.stat(Path(path) / "manifest.json").st_mtime_ns)  # a re-recorded one is new
+    if key not in _DATASETS:
+        _DATASETS[key] = open_dataset(path)
+    return _DATASETS[key]
+
+
+def execute(dataset_path: str, spec: RunSpec, run_dir: str) -> dict:
+    """Run one spec (in a worker process); returns its result."""
+    ds = _dataset(dataset_path)
+    source = DatasetSource(ds, spec.team, spec.rounds, loop=spec.loop)
+    return run_team(spec.config(), source, Path(run_dir), options=spec.options(), progress=False, owned=True,
+                    extra={"spec": spec.to_dict(), "dataset": dataset_record(ds, spec.loop)})
+
+
+# ------------------------------------------------------------------ the runner
+
+
+def prepare_out(out: Path, command: str, option: str = "--out") -> Path:
+    """An experiment's output directory: new, or an earlier output of the same command
+    (resumed); anything else is refused and left untouched."""
+    out = Path(out)
+    state = check_output_dir(out, marker=EXPERIMENT_MARKER, fmt=EXPERIMENT_FORMAT, what=f"{command} output",
+                             option=option, replace=True)
+    if state == "own":
+        recorded = json.loads((out / EXPERIMENT_MARKER).read_text()).get("command")
+        if recorded != command:
+            raise SweepError(f"{option} {out} holds the output of 'robot-team {recorded}', not of '{command}': "
+                             f"give another {option}")
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    write_json(out / EXPERIMENT_MARKER, {"format": EXPERIMENT_FORMAT, "command": command})
+    _remove_stale_partials(out / "runs")
+    return out
+
+
+_PARTIAL = re.compile(r"^\..+\.(partial|old)-(\d+)-\w+$")
+
+
+def _remove_stale_partials(runs: Path) -> None:
+    """Runs that a stopped worker was building: hidden, never taken for complete; removed
+    here unless the process that builds them is still alive."""
+    for p in runs.iterdir():
+        m = _PARTIAL.match(p.name)
+        if m and p.is_dir() and not _alive(int(m.group(2))):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: str = "runs") -> dict:
+    """Run every spec not already complete under ``out/runs``; results by spec name."""
+    out = Path(out)
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise SweepError("two runs of the sweep have the same name: a setting is listed twice")
+    sha = dataset_identity(ds)
+    results, todo = {}, []
+    for spec in specs:
+        done = load_result(out / "runs" / spec.name)
+        if done is not None and _recorded_identity(done) == _identity(spec, sha):
+            results[spec.name] = done
+        else:
+            todo.append(spec)
+    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="run", disable=not progress,
+               dynamic_ncols=True, leave=False)
+    try:
+        if jobs <= 1:
+            for spec in todo:
+                results[spec.name] = execute(str(ds.path), spec, str(out / "runs" / spec.name))
+                bar.update(1)
+        elif todo:
+            # Longest runs first, so the last worker is not left with a long tail.
+            todo.sort(key=lambda s: -s.rounds * len(s.team) * (1 + (len(s.team) - 1) / s.period))
+            _run_pool(ds, out, todo, jobs, results, bar)
+    finally:
+        bar.close()
+    return results
+
+
+def _run_pool(ds, out: Path, todo, jobs: int, results: dict, bar) -> None:
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_die_with_parent,
+                               initargs=(os.getpid(),))
+    try:
+        pending = {pool.submit(execute, str(ds.path), s, str(out / "runs" / s.name)): s for s in todo}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                spec = pending.pop(fut)
+                results[spec.name] = fut.result()
+                bar.update(1)
+    except BaseException:
+        # Stop now: no queued run starts, and the running ones are ended (their staged
+        # directories are hidden and removed by the next sweep).
+        processes = list(getattr(pool, "_processes", {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            if p.is_alive():
+                p.terminate()
+        for p in processes:
+            p.join(timeout=30)
+        pool.shutdown(wait=True)  # the workers are gone: this only closes the pool's queues
+        # Drop the pool now, not at exit: its queues' semaphores are released when it is
+        # collected (the traceback would keep it alive until the interpreter exits).
+        del pool, processes, pending
+        gc.collect()
+        raise
+    pool.shutdown(wait=True)
+
+
+# ------------------------------------------------------------------ tables
+
+
+ROBOT_COLUMNS = ["seed", "team_size", "period", "robot", "area", "nodes", "not_own", "share_percent",
+                 "teammate_percent", "noise_percent"]
+TEAM_COLUMNS = ["seed", "team_size", "period", "team_share_percent", "team_share_percent_late",
+                "team_teammate_percent", "team_noise_percent"]
+
+
+def write_tables(out: Path, results: dict, specs, prefix: str = "") -> tuple[Path, Path]:
+    robot_rows, team_rows = [], []
+    for spec in specs:
+        r = results[spec.name]
+        base = {"seed": spec.seed, "team_size": len(spec.team), "period": spec.period}
+        for rob in r["robots"]:
+            if rob["blind"]:
+                continue
+            robot_rows.append({**base, "robot": rob["id"], "area": rob["area"], "nodes": rob["nodes"],
+                               "not_own": rob["not_own"], "share_percent": f"{rob['share_percent']:.4f}",
+                               "teammate_percent": f"{rob['teammate_percent']:.4f}",
+                               "noise_percent": f"{rob['noise_percent']:.4f}"})
+        team_rows.append({**base, "team_share_percent": f"{r['team_share_percent']:.4f}",
+                          "team_share_percent_late": f"{r['team_share_percent_late']:.4f}",
+                          "team_teammate_percent": f"{r['team_teammate_percent']:.4f}",
+                          "team_noise_percent": f"{r['team_noise_percent']:.4f}"})
+    key = lambda row: (row["team_size"], row["period"], row["seed"], row.get("robot", 0))  # noqa: E731
+    robots_csv, teams_csv = out / f"{prefix}results.csv", out / f"{prefix}teams.csv"
+    write_csv(robots_csv, ROBOT_COLUMNS, sorted(robot_rows, key=key))
+    write_csv(teams_csv, TEAM_COLUMNS, sorted(team_rows, key=key))
+    return robots_csv, teams_csv
+
+
+def check_values(option: str, values, minimum: int = 1) -> list:
+    """A list option's values: none twice, each at least ``minimum``."""
+    seen = set()
+    for v in values:
+        if v < minimum:
+            raise SweepError(f"{option} {v}: each value must be at least {minimum}")
+        if v in seen:
+            raise SweepError(f"{option} lists {v} twice: give each value once")
+        seen.add(v)
+    return list(values)
+
+
+def grid_specs(teams, periods, seeds, rounds, prefix="grid", **kw) -> list:
+    if not periods:
+        raise SweepError("the period list is empty: give e.g. --periods 5,15,25")
+    if not teams:
+        raise SweepError("the team-size list is empty: give e.g. --teams 2,3,4,5")
+    check_values("--periods", periods)
+    check_values("--teams", teams)
+    for n in teams:
+        team_of(n)
+    if seeds <= 0:
+        raise SweepError(f"--seeds must be positive, got {seeds}")
+    if rounds <= 0:
+        raise SweepError(f"--rounds must be positive, got {rounds}")
+    return [RunSpec(f"{prefix}_n{n}_p{p}_s{s}", team_of(n), p, s, rounds, **kw)
+            for n in teams for p in periods for s in range(seeds)]
+
+
+def curves(results: dict, specs, key: str = "team_share_percent") -> dict:
+    """{team size: (periods [P], share [seeds, P])} from the runs of a grid."""
+    table = {}
+    for spec in specs:
+        table.setdefault(len(spec.team), {}).setdefault(spec.period, {})[spec.seed] = results[spec.name][key]
+    out = {}
+    for n, by_period in sorted(table.items()):
+        periods = sorted(by_period)
+        seeds = sorted(by_period[periods[0]])
+        out[n] = (np.array(periods, dtype=float), np.array([[by_period[p][s] for p in periods] for s in seeds]))
+    return out
+
+
+def check_dataset_fits(ds, rounds: int, loop: bool, team_sizes) -> None:
+    if rounds > ds.frames and not loop:
+        raise SweepError(f"the dataset has {ds.frames} frames per robot, too short for {rounds} rounds: "
+                         f"record a longer one (robot-team dataset --frames {rounds}) or pass --loop")
+    missing = [r for n in team_sizes for r in team_of(n) if r not in ds.robots]
+    if missing:
+        raise SweepError(f"robot {missing[0]} is not in dataset {ds.path} (needed for team size {max(team_sizes)})")
