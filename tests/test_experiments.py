@@ -68,7 +68,7 @@ def test_interrupted_sweep_resumes_without_redoing_runs(small_dataset, tmp_path)
 @pytest.mark.parametrize("args, words", [
     (["--teams", "2,7"], "unknown team size 7"),
     (["--periods", ""], "empty"),
-    (["--periods", "5,0"], "period 0"),
+    (["--periods", "5,0"], "--periods must be at least 1, got 0"),
     (["--rounds", "5000"], "too short"),
 ])
 def test_bad_sweep_input_gets_one_line(small_dataset, tmp_path, args, words):

@@ -46,7 +46,7 @@ def int_list(name, minimum=1):
             raise argparse.ArgumentTypeError(f"{name} is empty: give at least one value, e.g. 1,2,3")
         for v in values:
             if v < minimum:
-                raise argparse.ArgumentTypeError(f"{name}: {v} is below {minimum}")
+                raise argparse.ArgumentTypeError(f"{name} must be at least {minimum}, got {v}")
         dup = [v for k, v in enumerate(values) if v in values[:k]]
         if dup:
             raise argparse.ArgumentTypeError(f"{name} lists {dup[0]} twice: give each value once")

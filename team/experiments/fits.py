@@ -41,10 +41,6 @@ model.  It can be negative for a fit worse than the mean.  When y is exactly
 constant (SS_tot = 0) R^2 is undefined and is reported as ``nan`` (whatever
 the residuals); :func:`rank_fits` puts ``nan`` last.
 
-Each result also carries ``"r2_adj"`` (adjusted R^2,
-``1 - (1 - R^2)(n - 1)/(n - k)`` with k the number of parameters; ``nan``
-when n <= k) because poly3 nests linear and so always has R^2 >= linear.
-
 Input rules: x and y are 1-D, same length, at least 5 points, all finite,
 x > 0 (needed by log and power), and at least 4 distinct x values (poly3 has
 4 parameters).  Violations raise ``ValueError``.  Everything here is
@@ -152,12 +148,6 @@ def r_squared(y, yhat) -> float:
     if not math.isfinite(ss_res):
         return float("-inf")
     return 1.0 - ss_res / ss_tot
-
-
-def _adjusted_r2(r2: float, n: int, k: int) -> float:
-    if not math.isfinite(r2) or n <= k:
-        return float("nan")
-    return 1.0 - (1.0 - r2) * (n - 1) / (n - k)
 
 
 def _lstsq(design: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -324,7 +314,7 @@ def fit_curves(x, y) -> dict:
     """Fit all five models to (x, y).
 
     Returns ``{model: {"params": {name: float}, "r2": float,
-    "r2_adj": float, "formula": str, "method": str}}`` for every model in
+    "formula": str, "method": str}}`` for every model in
     :data:`MODELS`.  See the module docstring for methods and input rules.
     """
     x, y = _validate_xy(x, y)
@@ -337,7 +327,6 @@ def fit_curves(x, y) -> dict:
         fits[model] = {
             "params": params,
             "r2": float(r2),
-            "r2_adj": _adjusted_r2(r2, n, len(params)),
             "formula": format_formula(model, params),
             "method": method,
         }

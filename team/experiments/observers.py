@@ -11,6 +11,9 @@ import numpy as np
 from team.team import Team, TeamConfig, TeamObserver, share_percent, source_name
 
 
+LATE_FRACTION = 0.2  # the late window: the last 20% of the rounds
+
+
 class ShareTrace(TeamObserver):
     """Node count and share % of every robot, and the team's share %, every ``every``
     rounds and at the last round."""
@@ -31,7 +34,7 @@ class ShareTrace(TeamObserver):
             self.trace["robots"][robot.name]["nodes"].append(z)
             self.trace["robots"][robot.name]["share_percent"].append(100.0 * x / z)
 
-    def late_mean(self, values, fraction: float = 0.2) -> float:
+    def late_mean(self, values, fraction: float = LATE_FRACTION) -> float:
         """Mean of a traced series over the last ``fraction`` of the rounds."""
         rounds = np.asarray(self.trace["round"])
         values = np.asarray(values, dtype=float)

@@ -19,7 +19,6 @@ comparison.
 
 from __future__ import annotations
 
-import inspect
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +27,7 @@ from common.files import copy_file, write_json, write_text
 from memory import FRAME_SHAPE, NOISE_SOURCE, load_memory_arrays
 from team.experiments.figures import sharing_picture
 from team.experiments.fits import FIT_METHOD_NOTE, fit_curves, rank_fits
-from team.experiments.observers import ShareTrace
+from team.experiments.observers import LATE_FRACTION
 from team.experiments.plots import plot_fits, plot_share_vs_period
 from team.experiments.stats import (SHARE_BOUNDS, SMALL_SAMPLE, Interval, bootstrap_spearman_ci, bounded_mean_ci,
                                     spearman)
@@ -58,12 +57,6 @@ def _rngs():
     # report is reproducible; never numpy's global generator.
     numbers, figures = np.random.SeedSequence(2012).spawn(2)
     return np.random.default_rng(numbers), np.random.default_rng(figures)
-
-
-def _late_fraction() -> float:
-    """The late window of ``team_share_percent_late``: ShareTrace.late_mean's own default,
-    the one that computed it."""
-    return float(inspect.signature(ShareTrace.late_mean).parameters["fraction"].default)
 
 
 # ------------------------------------------------------------------ words from numbers
@@ -457,7 +450,7 @@ def report_numbers(results, ds, grid, fine, showcase, blind, study, runs: Path |
         "gng": gng, "gng_varies": gng_varies,
         "gng_differs": {k: [gng[k], v] for k, v in PAPER_GNG.items() if not np.isclose(gng[k], v)},
         "teams": sorted(grid_curves), "periods": periods, "seeds": seeds, "rounds": grid[0].rounds,
-        "runs": len(grid), "memories": sum(len(s.team) for s in grid), "late_fraction": _late_fraction()}
+        "runs": len(grid), "memories": sum(len(s.team) for s in grid), "late_fraction": LATE_FRACTION}
     numbers["intervals"] = {"level": LEVEL, "bounds": list(SHARE_BOUNDS), "seeds": seeds,
                             "small": 1 < seeds < SMALL_SAMPLE, "small_below": SMALL_SAMPLE,
                             "bootstrap": BOOTSTRAP}
@@ -468,7 +461,7 @@ def report_numbers(results, ds, grid, fine, showcase, blind, study, runs: Path |
     noise_by_team = {n: share.mean(axis=0).tolist() for n, (_, share) in grid_noise.items()}
     flat = [(n, p, v) for n, (ps, share) in grid_noise.items() for p, v in zip(ps.astype(int), share.mean(axis=0))]
     top = max(flat, key=lambda t: t[2])
-    numbers["noise"] = {"periods": periods, "by_team": noise_by_team,
+    numbers["noise_percent"] = {"periods": periods, "by_team": noise_by_team,
                         "mean": float(np.mean([v for _, _, v in flat])),
                         "max": {"team_size": int(top[0]), "period": int(top[1]), "value": float(top[2])},
                         "shortest_period": float(np.mean([v[0] for v in noise_by_team.values()])),
@@ -666,7 +659,7 @@ def _figure5_section(nb) -> list[str]:
              if same else "another verdict than share % for every team size")
     L.append(f"\nBy teammate %, {_trend_sentence(nb['trends_teammate'], 'the share')}; {agree}.\n")
 
-    no = nb["noise"]
+    no = nb["noise_percent"]
     L.append("**Noise %** (nodes dominated by the random start; mean over seeds), the part of share % that "
              "teammate % leaves out:\n")
     L.append("| team | " + " | ".join(f"p{p}" for p in no["periods"]) + " |")
