@@ -226,10 +226,11 @@ def share_percent(robots) -> float:
 
 
 def team_shares(robots) -> dict:
-    """Each share measure averaged over the sighted robots (as the paper's share %)."""
+    """Each share measure averaged over the sighted robots, as the paper's share %:
+    100/n * sum of the fractions (the same arithmetic as :func:`share_percent`)."""
     sighted = [r.shares() for r in robots if not r.blind]
-    return {key: float(np.mean([s[key] for s in sighted]))
-            for key in ("share_percent", "teammate_percent", "noise_percent")}
+    counts = {"share_percent": "not_own", "teammate_percent": "teammate_nodes", "noise_percent": "noise_nodes"}
+    return {key: float(100.0 * np.mean([s[n] / s["nodes"] for s in sighted])) for key, n in counts.items()}
 
 
 class Team:
