@@ -44,7 +44,7 @@ from common.files import write_npz
 from common.frames import FRAME_SHAPE
 
 from .memfile import MEMORY_FORMAT_VERSION, load_memory_arrays
-from .params import NOISE_SOURCE, GNGParams
+from .params import NOISE_SOURCE, START_DATA, GNGParams
 
 __all__ = ["FRAME_SHAPE", "GrowingNeuralGas", "NOISE_SOURCE", "connected_components"]
 
@@ -70,6 +70,10 @@ _FLUSH_BELOW = 1e-20
 
 
 _ROW_ALIGN_FLOATS = 16  # 64 bytes of float32
+
+# match() works on blocks of rows of about this many float64 values (16 MB), so that its
+# temporaries stay bounded however many rows it is given.
+_MATCH_BLOCK_FLOATS = 1 << 21
 
 
 def _aligned_zeros(shape: tuple[int, ...]) -> np.ndarray:
@@ -138,7 +142,9 @@ class GrowingNeuralGas:
     arguments, stored as given; learned state is in attributes with a trailing
     underscore; :meth:`partial_fit` learns one input and returns ``self``. Unlike a
     scikit-learn estimator the memory exists from construction (Algorithm 1 starts from
-    two random nodes), so a robot that has seen nothing can already share a keyframe.
+    two random nodes), so a robot that has seen nothing can already share a keyframe;
+    with ``params.start == "data"`` it is empty until its first input and has its two
+    start nodes after the second (see :class:`GNGParams`).
 
     Args:
         dim: input dimension (``FRAME_SHAPE[0] * FRAME_SHAPE[1]`` for a grey frame).
@@ -147,7 +153,8 @@ class GrowingNeuralGas:
         params: hyper-parameters; the default is the paper's experiment settings.
         random_state: int, ``numpy.random.SeedSequence`` or ``numpy.random.Generator``
             for the two start nodes (uniform [0, 1)); no randomness is used after
-            construction. None draws fresh entropy (not reproducible).
+            construction, none at all with ``start="data"``. None draws fresh entropy
+            (not reproducible).
 
     Learned attributes (copies, compacted to the z live nodes, indices 0..z-1):
         weights_: float32 [z, dim] reference vectors, in input units.
@@ -242,7 +249,10 @@ class GrowingNeuralGas:
 
     def _seed_start_nodes(self, rng: np.random.Generator) -> None:
         # Algorithm 1, first line: "Set two nodes containing random values, age edge = 0,
-        # error = 0"; provenance all on "noise".
+        # error = 0"; provenance all on "noise". start="data": the first two inputs will
+        # be the start nodes (partial_fit), nothing is drawn.
+        if self.params.start == START_DATA:
+            return
         start = rng.random((2, self.dim), dtype=np.float32)
         noise = self._one_hot[NOISE_SOURCE]
         a = self._new_slot(start[0], noise, 0.0)
@@ -346,6 +356,8 @@ class GrowingNeuralGas:
         if q is not self._q_last:  # a repeated source name needs no copy
             q_view[:] = q
             self._q_last = q
+        if self._n_live < 2:  # only with start="data", for the first two inputs
+            return self._place_start_node()
 
         # "from all nodes, find winning node s1 and second best node s2": one GEMV;
         # |w|^2 / 2 - w.x orders nodes as |x - w|^2 does (|x|^2 / 2 is common to all).
@@ -444,6 +456,20 @@ class GrowingNeuralGas:
                 # covered by flushing every live row now and then.
                 for slot in self._slots().tolist():
                     _flush_row(rows[slot])
+        return self
+
+    def _place_start_node(self) -> "GrowingNeuralGas":
+        """start="data": the input in the buffers becomes a start node, joined to the
+        first one by an edge of age 0 (Fritzke's start from two inputs). It counts as an
+        input and a learning step (so insertion every lambda inputs keeps its schedule)
+        and does nothing else: no winner, so no previous winner for frame skipping."""
+        slot = self._new_slot(self._x, self._q, 0.0)
+        for other in self._slots().tolist():
+            if other != slot:
+                self._adj[slot][other] = 0
+                self._adj[other][slot] = 0
+        self.n_inputs_ += 1
+        self._n_steps += 1
         return self
 
     def _insert_node(self) -> None:
@@ -599,8 +625,16 @@ class GrowingNeuralGas:
 
         The same search as partial_fit (one GEMV with the cached norms, ties to the lowest
         slot), without learning: for tools that watch what each input does. Returns the
-        node index (as in ``weights_``) and a copy of its float32 provenance row.
+        node index (as in ``weights_``) and a copy of its float32 provenance row. For the
+        nearest node and its exact distance use :meth:`match`.
+
+        Raises:
+            ValueError: fewer than 2 nodes (``start="data"`` before its second input):
+                the next input becomes a start node, no node wins it.
         """
+        if self._n_live < 2:
+            raise ValueError(f"the memory has {self._n_live} node(s): with start='data' the "
+                             f"next input becomes a start node, no node wins it")
         (_, xv, _, _, _, w_all, dots, rank, half_sq, *_rest) = self._buffers
         xv[...] = np.asarray(x, dtype=np.float32)
         np.matmul(w_all, xv, dots)
@@ -608,8 +642,66 @@ class GrowingNeuralGas:
         slot = int(rank.argmin())
         return int(np.searchsorted(self._slots(), slot)), self._p[slot].copy()
 
+    def match(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest node of each row of X, and its squared Euclidean distance.
+
+        Reads the memory only (no learning, no state changed). The rows go through one
+        matrix product with the node vectors per block of rows (blocks only bound the
+        temporaries for a large X), in float64: ``|x|^2 - 2 w.x + |w|^2``, ranked on
+        ``|w|^2 - 2 w.x`` (exact ties to the lowest index, as :meth:`winner`), the
+        returned distance clipped at 0 against rounding. Its absolute error is about
+        1e-16 times ``|x|^2 + |w|^2``. (:meth:`winner` ranks in float32, so it may
+        order two nodes differently when their distances differ by less than about
+        1e-7 times ``|x|^2 + |w|^2``.)
+
+        Args:
+            X: (n, dim) inputs of any real dtype (n may be 0), or one (dim,) input
+                (then n = 1).
+
+        Returns:
+            (index, sq_distance): int64 (n,) node indices in the numbering of
+            ``weights_`` (0..z-1 in slot order, as :meth:`dominant_source`), and
+            float64 (n,) squared distances ``|x - w|^2 >= 0``, in squared input units.
+
+        Raises:
+            ValueError: X not 2-D (or 1-D of length dim), a second dimension other than
+                dim, not real numbers, NaN or inf (the message names the first such
+                row), or a memory without nodes (``start="data"`` before any input).
+        """
+        X = np.asarray(X)
+        if X.dtype.kind not in "biuf":
+            raise ValueError(f"X must be real numbers, got dtype {X.dtype}")
+        if X.ndim == 1 and X.shape[0] == self.dim:
+            X = X[None, :]
+        if X.ndim != 2 or X.shape[1] != self.dim:
+            raise ValueError(f"X has shape {X.shape}, expected (n, {self.dim}) or ({self.dim},)")
+        if self._n_live == 0:
+            raise ValueError("the memory has no node yet (start='data' before its first input)")
+        weights = self._w[self._slots()].astype(np.float64)
+        w_sq = np.einsum("ij,ij->i", weights, weights)
+        n = len(X)
+        index = np.empty(n, dtype=np.int64)
+        sq_distance = np.empty(n, dtype=np.float64)
+        block = max(1, _MATCH_BLOCK_FLOATS // (self.dim + len(weights)))
+        for start in range(0, n, block):
+            with np.errstate(over="ignore", invalid="ignore"):  # refused just below
+                rows = X[start:start + block].astype(np.float64)
+            finite = np.isfinite(rows).all(axis=1)
+            if not finite.all():
+                raise ValueError(f"X contains NaN or inf (row {start + int(np.argmin(finite))})")
+            rank = rows @ weights.T  # w.x, (m, z)
+            rank *= -2.0
+            rank += w_sq  # |w|^2 - 2 w.x orders nodes as |x - w|^2 does
+            best = rank.argmin(axis=1)  # ties: the lowest index
+            d = rank[np.arange(len(rows)), best]
+            d += np.einsum("ij,ij->i", rows, rows)
+            np.maximum(d, 0.0, out=d)
+            index[start:start + block] = best
+            sq_distance[start:start + block] = d
+        return index, sq_distance
+
     def predict(self, X: np.ndarray) -> np.ndarray:
-        """Index of the nearest node (squared Euclidean distance) of each row of X.
+        """Index of the nearest node of each row of X: ``match(X)[0]``.
 
         Args:
             X: (n, dim) or (dim,) inputs.
@@ -617,20 +709,26 @@ class GrowingNeuralGas:
         Returns:
             int64 (n,) node indices (n = 1 for a single vector).
         """
-        X = np.asarray(X)
-        if X.ndim == 1:
-            X = X[None, :]
-        if X.ndim != 2 or X.shape[1] != self.dim:
-            raise ValueError(f"X has shape {X.shape}, expected (n, {self.dim})")
-        if not np.all(np.isfinite(X)):
-            raise ValueError("X contains NaN or inf")
-        weights = self.weights_.astype(np.float64)
-        sq = np.einsum("ij,ij->i", weights, weights)
-        out = np.empty(len(X), dtype=np.int64)
-        for start in range(0, len(X), 512):  # chunks bound the float64 temporaries
-            chunk = X[start:start + 512].astype(np.float64)
-            out[start:start + 512] = np.argmin(sq[None, :] - 2.0 * chunk @ weights.T, axis=1)
-        return out
+        return self.match(X)[0]
+
+    def quantization_error(self, X: np.ndarray) -> float:
+        """Root mean square difference between the inputs and their nearest nodes.
+
+        ``sqrt(mean_i d_i / dim)`` with ``d_i = |x_i - w_best(i)|^2`` from :meth:`match`:
+        the root of the mean squared difference per component, over all rows and all
+        components together (not the mean of per-row errors). In input units: for grey
+        frames in [0, 1] an RMS pixel error in [0, 1].
+
+        Args:
+            X: (n, dim) inputs with n >= 1, or one (dim,) input.
+
+        Raises:
+            ValueError: as :meth:`match`, or X has no rows.
+        """
+        _, sq_distance = self.match(X)
+        if len(sq_distance) == 0:
+            raise ValueError("X has no rows: the quantization error of nothing is undefined")
+        return math.sqrt(float(sq_distance.mean()) / self.dim)
 
     def __repr__(self) -> str:
         return (f"GrowingNeuralGas(dim={self.dim}, sources={self.sources}, "
@@ -644,7 +742,14 @@ class GrowingNeuralGas:
         Args:
             path: file to write, used as given (conventionally ``robot<i>_memory.npz``).
             own: the owning robot's source name, "" for a blind robot or none.
+
+        Raises:
+            ValueError: a bad ``own``, or fewer than 2 nodes (``start="data"`` before
+                its second input): a memory file holds at least 2 nodes.
         """
+        if self._n_live < 2:
+            raise ValueError(f"a memory with {self._n_live} node(s) cannot be saved: a memory "
+                             f"file holds at least 2 (start='data': after the second input)")
         if not isinstance(own, str) or (own and (own not in self.sources or own == NOISE_SOURCE)):
             raise ValueError(
                 f"own must be '' or a robot source among {self.sources}, got {own!r}"

@@ -13,13 +13,20 @@ edges              int64, [E, 2]        node index pairs (i < j), sorted
 edge_ages          int64, [E]           age of each edge, in learning steps
 errors             float64, [z]         accumulated error of each node (squared distance)
 own                unicode, ()          the owning robot's source, "" for a blind robot
-params             unicode, ()          JSON of :class:`memory.GNGParams`
+params             unicode, ()          JSON of :class:`memory.GNGParams` (see below)
 state_slots        int64, [z]           internal: storage slot of each node
 state_sq_norms     float64, [z]         internal: cached squared norms of the weights
 state_counters     int64, [3]           internal: inputs seen, inputs skipped, steps
 state_prev_winner  int64, ()            internal: winner of the previous input, -1 none
 state_wins         int64, [z]           internal: wins per node (denormal guard)
 =================  ===================  ===============================================
+
+``params`` holds every field of :class:`memory.GNGParams`. Files written before the
+``start`` field existed lack it: there (and only there: a result's config must be
+complete) a missing ``start`` is read as ``"noise"``, what those memories did; every
+other field must be present. Such a file and one written now by the same default memory
+differ in ``params`` alone. A memory file holds at least 2 nodes (``start="data"``:
+after its second input).
 
 The ``state_*`` arrays make save-then-load continue learning exactly as the saved
 memory would have; a file without them (written by another tool) still loads, with the
@@ -51,7 +58,7 @@ import numpy as np
 
 from common.errors import InputError, SchemaError
 
-from .params import NOISE_SOURCE, GNGParams
+from .params import NOISE_SOURCE, START_NOISE, GNGParams
 
 __all__ = ["FILE_PROVENANCE_TOLERANCE", "MEMORY_FORMAT_VERSION", "MemoryFileError",
            "load_memory_arrays"]
@@ -160,8 +167,8 @@ def load_memory_arrays(path: str | os.PathLike, dim: int | None = None) -> dict[
         dict with ``weights`` float32 [z, dim], ``provenance`` float32 [z, S],
         ``sources`` tuple of S str, ``edges`` int64 [E, 2], ``edge_ages`` int64 [E],
         ``errors`` float64 [z], ``own`` str, ``format_version`` int, ``params`` dict
-        (empty if the file has none), and the ``state_*`` arrays (checked, int64 or
-        float64) when present.
+        (every field, ``start`` filled in; empty if the file has no ``params``), and
+        the ``state_*`` arrays (checked, int64 or float64) when present.
 
     Raises:
         FileNotFoundError: no such file.
@@ -188,6 +195,8 @@ def load_memory_arrays(path: str | os.PathLike, dim: int | None = None) -> dict[
             params_doc = json.loads(text)
         except json.JSONDecodeError as exc:
             raise _fail(path, f"'params' is not valid JSON ({exc})") from None
+        if isinstance(params_doc, dict) and "start" not in params_doc:
+            params_doc["start"] = START_NOISE  # written before the field existed
         try:
             params = GNGParams.from_dict(params_doc, strict=True)
         except SchemaError as exc:

@@ -3,7 +3,8 @@
 Defaults are the paper's experiment settings (Grech et al., section 4): at most 50
 nodes, a node inserted every 5 inputs, winner rate 0.95, neighbour rate 0.001, edges
 older than 2 removed, every error multiplied by 1 - 0.005 per input. ``alpha`` is not
-given in the paper; 0.5 is Fritzke's default.
+given in the paper; 0.5 is Fritzke's default. ``start`` chooses the two start nodes:
+random values (the paper) or the first two inputs (Fritzke's paper, MDP's test).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any, Mapping
 
 from common.errors import SchemaError
 
-__all__ = ["GNGParams"]
+__all__ = ["GNGParams", "START_DATA", "START_NOISE", "STARTS"]
 
 
 def _is_int(value: Any) -> bool:
@@ -25,6 +26,12 @@ def _is_int(value: Any) -> bool:
 
 #: Name of the source of the two random start nodes.
 NOISE_SOURCE = "noise"
+
+#: ``GNGParams.start`` values: two random start nodes tagged with the noise source (the
+#: paper's Algorithm 1), or the first two inputs as the start nodes (Fritzke 1995).
+START_NOISE = NOISE_SOURCE
+START_DATA = "data"
+STARTS = (START_NOISE, START_DATA)
 
 
 @dataclass(frozen=True)
@@ -49,6 +56,20 @@ class GNGParams:
             input units squared. For d-pixel images in [0, 1], 1.0 is a root mean
             square pixel difference of 1 / sqrt(d) (about 0.014 for a
             :data:`memory.FRAME_SHAPE` frame).
+        start: the two start nodes (Algorithm 1, first line). ``"noise"`` (the
+            default, the paper): two vectors of uniform random values in [0, 1), drawn
+            from ``random_state`` at construction, provenance all on ``"noise"``.
+            ``"data"`` (Fritzke's paper): the memory starts empty and draws nothing;
+            the first input becomes node 1 and the second node 2, each with the
+            input's vector and provenance and error 0, joined by an edge of age 0. Those
+            two inputs do nothing else (no winner, no move, no ageing, no error decay,
+            no insertion; never skipped, and not a previous winner for the frame
+            skipping, so the third input is not skipped either), but they count as
+            inputs (``n_inputs_``) and as learning steps, so nodes are still inserted
+            after inputs lambda, 2 lambda, ... as with ``"noise"`` (with lambda <= 2
+            an insertion that falls on input 1 or 2 is not made). From the third input
+            on, Algorithm 1 runs unchanged. A memory with fewer than 2 nodes cannot be
+            saved (a memory file holds at least 2).
     """
 
     max_nodes: int = 50
@@ -60,6 +81,7 @@ class GNGParams:
     error_decay: float = 0.005
     skip_same_winner: bool = False
     skip_distance: float = 1.0
+    start: str = START_NOISE
 
     def __post_init__(self) -> None:
         for name in ("max_nodes", "insert_every", "max_edge_age"):
@@ -75,6 +97,9 @@ class GNGParams:
             raise ValueError(
                 f"GNGParams.skip_same_winner must be a bool, got {self.skip_same_winner!r}"
             )
+        if not isinstance(self.start, str) or self.start not in STARTS:
+            raise ValueError(f"GNGParams.start must be one of {', '.join(map(repr, STARTS))}, "
+                             f"got {self.start!r}")
         # Rates are stored as floats so that a JSON round trip compares equal.
         limits = {
             "eps_b": (0.0, 1.0, False, True),
@@ -109,8 +134,9 @@ class GNGParams:
         Args:
             data: a mapping of field names to JSON values.
             strict: every field must be present, as in a document written by this
-                program (a memory file, a result); otherwise a missing field takes
-                its default.
+                program (a result's config); otherwise a missing field takes its
+                default. (A memory file written before ``start`` existed lacks it:
+                :func:`memory.load_memory_arrays` fills it in before this check.)
 
         Raises:
             common.errors.SchemaError (a ValueError): ``data`` is not a mapping, or
@@ -136,12 +162,15 @@ class GNGParams:
             kind = kinds[key]
             if kind is bool:
                 ok = isinstance(value, bool)
+            elif kind is str:
+                ok = isinstance(value, str)
             elif kind is int:
                 ok = _is_int(value)
             else:  # a float; JSON may write a whole number without a point
                 ok = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not ok:
-                wanted = {bool: "true or false", int: "an integer"}.get(kind, "a number")
+                wanted = {bool: "true or false", int: "an integer",
+                          str: "a string"}.get(kind, "a number")
                 raise SchemaError(f"GNGParams: key {key!r} must be {wanted}, got {value!r} "
                                   f"({type(value).__name__})")
         try:
@@ -157,5 +186,5 @@ class GNGParams:
 
 
 def _field_kinds() -> dict[str, type]:
-    """Each field's type (int, float or bool), from its default, in field order."""
+    """Each field's type (int, float, bool or str), from its default, in field order."""
     return {f.name: type(f.default) for f in dataclasses.fields(GNGParams)}

@@ -5,11 +5,14 @@ are in test_gng_images.py."""
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import heapq
 import json
+import math
 import os
 import subprocess
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -68,11 +71,15 @@ def test_default_params_are_the_papers_experiment_settings():
     assert (p.max_nodes, p.insert_every, p.eps_b, p.eps_n, p.max_edge_age, p.alpha,
             p.error_decay) == (50, 5, 0.95, 0.001, 2, 0.5, 0.005)
     assert p.skip_same_winner is False
+    assert p.start == "noise"
 
 
 def test_params_round_trip_through_json_and_are_frozen():
     p = GNGParams(max_nodes=7, skip_same_winner=True, skip_distance=0.25)
     assert GNGParams.from_dict(json.loads(json.dumps(p.to_dict()))) == p
+    data = GNGParams(start="data")
+    assert data.to_dict()["start"] == "data"
+    assert GNGParams.from_dict(json.loads(json.dumps(data.to_dict())), strict=True) == data
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.max_nodes = 3
 
@@ -80,7 +87,9 @@ def test_params_round_trip_through_json_and_are_frozen():
 @pytest.mark.parametrize("bad", [dict(max_nodes=1), dict(insert_every=0), dict(eps_b=0.0),
                                  dict(eps_b=1.5), dict(eps_n=-0.1), dict(max_edge_age=-1),
                                  dict(error_decay=1.0), dict(alpha=2.0), dict(max_nodes=5.0),
-                                 dict(skip_distance=-1.0), dict(skip_same_winner=1)])
+                                 dict(skip_distance=-1.0), dict(skip_same_winner=1),
+                                 dict(start="Data"), dict(start="random"), dict(start=None),
+                                 dict(start=1), dict(start=["data"])])
 def test_params_out_of_range_raise(bad):
     name = next(iter(bad))
     with pytest.raises(ValueError, match=name):
@@ -101,6 +110,9 @@ def test_params_from_dict_rejects_unknown_fields():
     ({"skip_same_winner": 1}, r"key 'skip_same_winner' must be true or false"),
     ({"skip_distance": None}, r"key 'skip_distance' must be a number, got None"),
     ({"max_nodes": 1}, r"key 'max_nodes' must be >= 2"),
+    ({"start": 1}, r"key 'start' must be a string, got 1 \(int\)"),
+    ({"start": None}, r"key 'start' must be a string, got None"),
+    ({"start": "first"}, r"key 'start' must be one of 'noise', 'data', got 'first'"),
     ({"eps_b": float("nan")}, r"key 'eps_b' must be in"),
     ([("max_nodes", 5)], r"expected a JSON object"),
 ])
@@ -116,6 +128,13 @@ def test_params_from_dict_strict_requires_every_key_and_names_the_missing_one():
     del full["eps_n"]
     with pytest.raises(SchemaError, match=r"GNGParams: missing key 'eps_n'"):
         GNGParams.from_dict(full, strict=True)
+    # "start" too: a result's config written by this version holds it (only a memory
+    # file's reader fills in a missing one, see test_memory_file_without_start_...)
+    without_start = GNGParams().to_dict()
+    del without_start["start"]
+    with pytest.raises(SchemaError, match=r"GNGParams: missing key 'start'"):
+        GNGParams.from_dict(without_start, strict=True)
+    assert GNGParams.from_dict(without_start) == GNGParams()  # not strict: the default
     # a whole number where a float is expected is what JSON writers give: accepted
     assert GNGParams.from_dict({**GNGParams().to_dict(), "eps_b": 1}, strict=True).eps_b == 1.0
 
@@ -276,25 +295,35 @@ class ReferenceGNG:
     """Algorithm 1 written plainly (no caches, no tricks), for comparison.
 
     Slots are reused lowest first, as in the memory, so node numbering matches.
+    ``w0`` None: start="data", the first two inputs become the start nodes.
     """
 
     def __init__(self, w0, params, n_sources, noise):
         self.p = params
-        self.w = {0: w0[0].astype(np.float32), 1: w0[1].astype(np.float32)}
-        q = np.zeros(n_sources, np.float32)
-        q[noise] = 1
-        self.prov = {0: q.copy(), 1: q.copy()}
-        self.err = {0: 0.0, 1: 0.0}
-        self.age = {(0, 1): 0}
-        self.free = list(range(2, params.max_nodes))
+        self.w, self.prov, self.err, self.age = {}, {}, {}, {}
+        self.free = list(range(params.max_nodes))
         self.t = 0
+        if w0 is not None:  # two start nodes of random values, all provenance on noise
+            q = np.zeros(n_sources, np.float32)
+            q[noise] = 1
+            self.w = {0: w0[0].astype(np.float32), 1: w0[1].astype(np.float32)}
+            self.prov = {0: q.copy(), 1: q.copy()}
+            self.err = {0: 0.0, 1: 0.0}
+            self.age = {(0, 1): 0}
+            self.free = list(range(2, params.max_nodes))
 
     def nbrs(self, i):
         return [b if a == i else a for (a, b) in self.age if i in (a, b)]
 
     def fit(self, x, q):
         p, x = self.p, np.asarray(x, np.float32)
-        self.t += 1
+        self.t += 1  # the two placements count as steps (GNGParams.start)
+        if len(self.w) < 2:  # start="data": the input is a start node, nothing else happens
+            s = heapq.heappop(self.free)
+            self.w[s], self.prov[s], self.err[s] = x.copy(), q.copy(), 0.0
+            if len(self.w) == 2:
+                self.age[(0, 1)] = 0
+            return
         slots = sorted(self.w)
         d = [float(np.sum((x.astype(np.float64) - self.w[s]) ** 2)) for s in slots]
         order = np.argsort(d, kind="stable")
@@ -330,11 +359,12 @@ class ReferenceGNG:
             self.err[s] *= 1 - p.error_decay
 
 
-def test_matches_a_plain_reference_implementation_step_for_step():
+@pytest.mark.parametrize("start", ["noise", "data"])
+def test_matches_a_plain_reference_implementation_step_for_step(start):
     params = GNGParams(max_nodes=30, insert_every=7, eps_b=0.3, eps_n=0.02, max_edge_age=6,
-                       alpha=0.5, error_decay=0.005)
+                       alpha=0.5, error_decay=0.005, start=start)
     gng = GrowingNeuralGas(dim=3, sources=SOURCES, params=params, random_state=5)
-    ref = ReferenceGNG(gng.weights_, params, 3, 2)
+    ref = ReferenceGNG(gng.weights_ if start == "noise" else None, params, 3, 2)
     rng = stream_rng(1)
     centres = rng.random((4, 3)) * 4
     for t in range(3000):
@@ -671,3 +701,292 @@ def test_winner_is_the_node_partial_fit_moves_and_clusters_are_cached_until_the_
             assert np.linalg.norm(gng.weights_[node] - x) < np.linalg.norm(before - x) or np.allclose(before, x)
     components = gng.clusters()
     assert sorted(np.concatenate(components).tolist()) == list(range(gng.n_nodes_))
+
+
+# ---------------------------------------------------------------- the default memory file
+
+# A default memory of a fixed stream as saved by the code before GNGParams.start existed
+# (commit 8648d4a): the sha256 of every archive member but params, and the params text.
+# Since then params holds "start" too; every other byte of the file is unchanged. (The
+# hashes pin float32 arithmetic as numpy's BLAS does it on this platform.)
+PRE_START_MEMBERS = {
+    "format_version.npy": "3000b48558aa1351dddd3bec5bc18ec2261975d520508ba39dedfe07b80e4ca7",
+    "weights.npy": "aef8e09d7a60a2621be97a8ac2c589aa62e73603142e24b8955085591c970476",
+    "provenance.npy": "ff61b95d2ccddb628a07143536dbf56788df4a8d0b332e8f8c4fdb53b0e8d906",
+    "sources.npy": "907e09b2551a62cb978f94165becc855124e97f5eb4f42a4106143d7a447e55c",
+    "edges.npy": "1e4907ffcd023927723f05508c8a708ba2a4fcab82aa86148b458f366e900567",
+    "edge_ages.npy": "354fa72cc29238ea9357b16d271f80205f7070242677e92ad5eb9aba682d0f31",
+    "errors.npy": "72fb803edda1da7f394c00082668b52ab6ea79f7157a7947b0d0ccca32d6b219",
+    "own.npy": "54892f8f06bf6fdf1ac4e1ae81921496b880eaa3111f04f38de831423442d1eb",
+    "state_slots.npy": "7d2bbdee3bfe4aa21f28fa8d572d9bbd6cc5e6e9ad28fe2441f5a5596cdd0043",
+    "state_sq_norms.npy": "9e6746e302c78baa1d454f6265f41b4ae83b80dc0ddaf2004ef73239ccef7a0f",
+    "state_wins.npy": "ab985c0bbf40bfda1695dc9bb67405abc22173d4c0db45c6cbcc18078543877c",
+    "state_counters.npy": "0226cee103c0f3b9cc22d66900b12a44b65989605e65bb51d81d969bbd352784",
+    "state_prev_winner.npy": "f902b9098ef5d73153e0b1127980620d742e5647058d8582fd7b05f7aacf9177",
+}
+PRE_START_PARAMS = ('{"max_nodes": 50, "insert_every": 5, "eps_b": 0.95, "eps_n": 0.001, '
+                    '"max_edge_age": 2, "alpha": 0.5, "error_decay": 0.005, '
+                    '"skip_same_winner": false, "skip_distance": 1.0}')
+
+
+def default_memory_of_a_fixed_stream() -> GrowingNeuralGas:
+    gng = GrowingNeuralGas(24, ("robot1", "robot2", "noise"), GNGParams(), random_state=0)
+    rng = np.random.default_rng(np.random.SeedSequence(0).spawn(2)[1])
+    centres = rng.random((6, 24), dtype=np.float32)
+    for t in range(1500):
+        x = np.clip(centres[rng.integers(6)] + rng.normal(0, 0.05, 24).astype(np.float32), 0, 1)
+        q = "robot1" if t % 3 else ("robot2" if t % 2 else rng.dirichlet([1, 1, 1]))
+        gng.partial_fit(x, q)
+    return gng
+
+
+def test_default_memory_file_is_byte_identical_to_the_one_before_start_but_for_params(tmp_path):
+    default_memory_of_a_fixed_stream().save(tmp_path / "m.npz", own="robot1")
+    with zipfile.ZipFile(tmp_path / "m.npz") as z:
+        members = {i.filename: hashlib.sha256(z.read(i)).hexdigest() for i in z.infolist()}
+    del members["params.npy"]
+    assert members == PRE_START_MEMBERS
+    with np.load(tmp_path / "m.npz", allow_pickle=False) as f:
+        assert str(f["params"]) == PRE_START_PARAMS[:-1] + ', "start": "noise"}'
+
+
+def test_memory_file_without_start_loads_as_noise_and_learns_on_the_same(tmp_path):
+    gng = default_memory_of_a_fixed_stream()
+    gng.save(tmp_path / "new.npz", own="robot1")
+    with np.load(tmp_path / "new.npz", allow_pickle=False) as f:
+        arrays = dict(f)
+    arrays["params"] = np.array(PRE_START_PARAMS)  # as written before start existed
+    with open(tmp_path / "old.npz", "wb") as f:
+        np.savez(f, **arrays)
+    assert load_memory_arrays(tmp_path / "old.npz")["params"]["start"] == "noise"
+    old = GrowingNeuralGas.load(tmp_path / "old.npz")
+    assert old.params == GNGParams()
+    new = GrowingNeuralGas.load(tmp_path / "new.npz")
+    rng = stream_rng(3)
+    for _ in range(200):
+        x = rng.random(24)
+        old.partial_fit(x, "robot2")
+        new.partial_fit(x, "robot2")
+    np.testing.assert_array_equal(old.weights_, new.weights_)
+    np.testing.assert_array_equal(old.edges_, new.edges_)
+    # the file's params are otherwise as strict as ever
+    del arrays["params"]
+    arrays["params"] = np.array(PRE_START_PARAMS.replace('"eps_n": 0.001, ', ""))
+    with open(tmp_path / "no_eps_n.npz", "wb") as f:
+        np.savez(f, **arrays)
+    with pytest.raises(ValueError, match="missing key 'eps_n'"):
+        GrowingNeuralGas.load(tmp_path / "no_eps_n.npz")
+
+
+@pytest.mark.parametrize("start", ["noise", "data"])
+def test_memory_file_params_carry_start(tmp_path, start):
+    gng = GrowingNeuralGas(4, SOURCES, GNGParams(start=start), random_state=0)
+    for x in np.eye(4):
+        gng.partial_fit(x, "a")
+    gng.save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz", allow_pickle=False) as f:
+        assert json.loads(str(f["params"]))["start"] == start
+    assert GrowingNeuralGas.load(tmp_path / "m.npz").params.start == start
+
+
+# ---------------------------------------------------------------- start from the data
+
+
+DATA = GNGParams(max_nodes=10, insert_every=5, eps_b=0.5, eps_n=0.1, max_edge_age=100,
+                 error_decay=0.0, start="data")
+
+
+def test_data_start_memory_is_empty_until_its_first_input_and_draws_nothing(tmp_path):
+    rng = np.random.default_rng(4)
+    gng = GrowingNeuralGas(3, SOURCES, DATA, random_state=rng)
+    assert rng.random() == np.random.default_rng(4).random()  # the generator was not used
+    assert gng.n_nodes_ == 0 and gng.n_inputs_ == 0
+    assert gng.weights_.shape == (0, 3) and gng.provenance_.shape == (0, 3)
+    assert gng.edges_.shape == (0, 2) and gng.clusters() == []
+    with pytest.raises(IndexError):
+        gng.keyframe(0)
+    for query in (gng.match, gng.predict, gng.quantization_error):
+        with pytest.raises(ValueError, match="no node yet"):
+            query(np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="0 node"):
+        gng.winner(np.zeros(3))
+    with pytest.raises(ValueError, match="cannot be saved"):
+        gng.save(tmp_path / "m.npz")
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_data_start_first_two_inputs_become_the_start_nodes(tmp_path):
+    gng = GrowingNeuralGas(3, SOURCES, DATA, random_state=0)
+    gng.partial_fit([1.0, 2.0, 3.0], "a")
+    assert gng.n_nodes_ == 1 and gng.n_inputs_ == 1
+    np.testing.assert_array_equal(gng.weights_, [[1, 2, 3]])
+    np.testing.assert_array_equal(gng.provenance_, [[1, 0, 0]])
+    np.testing.assert_array_equal(gng.errors_, [0.0])
+    assert gng.edges_.shape == (0, 2) and [c.tolist() for c in gng.clusters()] == [[0]]
+    # one node: queries answer, but no node would win the next input, and no file holds it
+    assert gng.match([[1.0, 2.0, 5.0]])[1].tolist() == [4.0]
+    with pytest.raises(ValueError, match="1 node"):
+        gng.winner(np.zeros(3))
+    with pytest.raises(ValueError, match="cannot be saved"):
+        gng.save(tmp_path / "m.npz")
+    gng.partial_fit([-1.0, 0.0, 0.0], [0.0, 0.25, 0.75])
+    assert gng.n_nodes_ == 2 and gng.n_inputs_ == 2 and gng.n_skipped_ == 0
+    np.testing.assert_array_equal(gng.weights_, [[1, 2, 3], [-1, 0, 0]])  # not moved
+    np.testing.assert_array_equal(gng.provenance_, [[1, 0, 0], [0, 0.25, 0.75]])
+    np.testing.assert_array_equal(gng.errors_, [0.0, 0.0])
+    assert edge_dict(gng) == {(0, 1): 0}
+    # from the third input on, Algorithm 1 as usual: node 0 wins and moves by eps_b
+    gng.partial_fit([1.0, 2.0, 1.0], "b")
+    assert gng.n_nodes_ == 2 and gng.n_inputs_ == 3
+    np.testing.assert_allclose(gng.weights_[0], [1, 2, 2])
+    np.testing.assert_allclose(gng.errors_, [4.0, 0.0])
+    np.testing.assert_allclose(gng.provenance_[0], [0.5, 0.5, 0])
+    assert gng.dominant_source().tolist() == [0, 2]
+
+
+@pytest.mark.parametrize("start", ["noise", "data"])
+@pytest.mark.parametrize("insert_every, first_insertion", [(5, 5), (3, 3), (2, 4), (1, 3)])
+def test_the_two_placements_count_as_inputs_towards_insertion(start, insert_every, first_insertion):
+    # start="data": inputs 1 and 2 are steps too, so a node is inserted after input
+    # lambda as with start="noise"; an insertion due on input 1 or 2 is not made.
+    params = dataclasses.replace(DATA, insert_every=insert_every, start=start)
+    gng = GrowingNeuralGas(2, SOURCES, params, random_state=0)
+    rng = stream_rng(5)
+    counts = []
+    for _ in range(6):
+        gng.partial_fit(rng.random(2) * 4, "a")
+        counts.append(gng.n_nodes_)
+    if start == "noise":
+        first_insertion = insert_every
+    assert counts.index(3) + 1 == first_insertion, counts
+    assert gng.n_inputs_ == 6
+
+
+def test_data_start_inputs_one_to_three_are_never_skipped():
+    params = dataclasses.replace(DATA, skip_same_winner=True, skip_distance=1.0)
+    gng = GrowingNeuralGas(2, SOURCES, params, random_state=0)
+    for _ in range(3):
+        gng.partial_fit([0.5, 0.5], "a")
+    # input 3 had no previous winner (the placements have none) and was learnt
+    assert gng.n_skipped_ == 0 and gng.n_inputs_ == 3
+    gng.partial_fit([0.5, 0.5], "a")  # the same winner as input 3, close: skipped
+    assert gng.n_skipped_ == 1
+
+
+def test_data_start_saved_after_its_second_input_continues_exactly(tmp_path):
+    params = dataclasses.replace(DATA, insert_every=3)
+    gng = GrowingNeuralGas(5, SOURCES, params, random_state=0)
+    rng = stream_rng(6)
+    gng.partial_fit(rng.random(5), "a")
+    gng.partial_fit(rng.random(5), "b")
+    gng.save(tmp_path / "m.npz")
+    copy = GrowingNeuralGas.load(tmp_path / "m.npz")
+    assert copy.params == params and copy.n_inputs_ == 2
+    for t in range(300):
+        x, q = rng.random(5), "ab"[t % 2]
+        gng.partial_fit(x, q)
+        copy.partial_fit(x, q)
+    for name in ("weights_", "provenance_", "errors_", "edges_", "edge_ages_"):
+        np.testing.assert_array_equal(getattr(gng, name), getattr(copy, name))
+
+
+# MDP's classic test of a GNG (mdp.nodes.GrowingNeuralGasNode, started on the first two
+# inputs): points on a segment in 10-D, x = offset + t u, u a random unit vector, t
+# uniform in [0, 1]. Fritzke's parameters (eps_b 0.2, eps_n 0.006, lambda 100, a_max 50,
+# alpha 0.5, d 0.995; FRITZKE above) with at most 20 nodes: 4000 inputs reach 20 nodes by
+# input 1800 and leave 2200 to settle.
+LINE = dataclasses.replace(FRITZKE, max_nodes=20)
+
+
+def line(offset: float, seed: int = 0, n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    rng = stream_rng(seed)
+    u = rng.normal(size=10)
+    u /= np.linalg.norm(u)
+    return u, offset + rng.random(n)[:, None] * u[None, :]
+
+
+def learn_line(start: str, offset: float, seed: int = 0):
+    """A memory that learnt line(offset, seed), with the line's direction and inputs."""
+    u, X = line(offset, seed)
+    gng = GrowingNeuralGas(10, SOURCES, dataclasses.replace(LINE, start=start), random_state=seed)
+    for x in X:
+        gng.partial_fit(x, "a")
+    return gng, u, X
+
+
+def off_line(points: np.ndarray, offset: float, u: np.ndarray) -> np.ndarray:
+    """Distance of each point to the line offset + t u."""
+    p = points.astype(np.float64) - offset
+    return np.linalg.norm(p - (p @ u)[:, None] * u[None, :], axis=1)
+
+
+def is_chain(gng: GrowingNeuralGas) -> bool:
+    """Connected, no cycle, every degree <= 2, exactly two ends."""
+    degree = np.bincount(gng.edges_.ravel(), minlength=gng.n_nodes_)
+    return (len(gng.clusters()) == 1 and len(gng.edges_) == gng.n_nodes_ - 1
+            and degree.max() <= 2 and int((degree == 1).sum()) == 2)
+
+
+def test_data_start_puts_every_node_on_a_line_far_from_the_origin():
+    gng, u, X = learn_line("data", offset=100.0)
+    assert gng.n_nodes_ == 20
+    # within 1e-3 of the line, whose spread is 1 (float32 rounds 100 to 4e-6; the
+    # winner's update w += 0.2 (x - w) keeps ~5 such roundings: 8e-5 measured)
+    assert off_line(gng.weights_, 100.0, u).max() < 1e-3
+    assert len(gng.clusters()) == 1
+    assert set(gng.dominant_source().tolist()) == {0} and gng.provenance_[:, 2].max() == 0
+    # 20 nodes spread over the segment: about 1 / (20 sqrt(12 * 10)) = 0.0046 RMS per component
+    assert gng.quantization_error(X) < 0.01
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_data_start_learns_a_line_as_a_chain(seed):
+    gng, u, X = learn_line("data", offset=10.0, seed=seed)
+    assert gng.n_nodes_ == 20
+    assert off_line(gng.weights_, 10.0, u).max() < 1e-4
+    assert is_chain(gng)
+    ends = np.flatnonzero(np.bincount(gng.edges_.ravel()) == 1)
+    t = (gng.weights_.astype(np.float64) - 10.0) @ u
+    assert sorted(ends.tolist()) == sorted([int(t.argmin()), int(t.argmax())])  # ends at the ends
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the winner search ranks nodes by |w|^2/2 - w.x in float32: at offset 100 that "
+    "cancels 1e5-sized terms to ~1e-2, more than the squared spacing of 20 nodes on a unit "
+    "segment (2.5e-3), so s2 is at times not the winner's neighbour on the line and the "
+    "graph gains chords (still connected; a chain at offset 10)"))
+def test_data_start_learns_a_line_far_from_the_origin_as_a_chain():
+    gng, _, _ = learn_line("data", offset=100.0)
+    assert is_chain(gng)
+
+
+def test_noise_start_on_a_line_far_from_the_origin_leaves_a_start_node_stranded():
+    # Why start="data" exists. With start="noise" the start nodes lie in [0, 1)^10, some
+    # 316 away from the data. The first input is won by one of them (nothing else is
+    # there), which the next inputs pull onto the line; the other never wins an input
+    # and stays off the line for good, with nodes inserted towards it.
+    u, X = line(100.0)
+    gng = GrowingNeuralGas(10, SOURCES, dataclasses.replace(LINE, start="noise"), random_state=0)
+    start_nodes = gng.weights_.copy()
+    noise_winners = []
+    for i, x in enumerate(X):
+        if gng.provenance_[gng.winner(x)[0], 2] == 1.0:  # an untouched start node wins
+            noise_winners.append(i)
+        gng.partial_fit(x, "a")
+    assert noise_winners == [0]
+    stranded = np.flatnonzero(gng.dominant_source() == 2)
+    assert len(stranded) == 1
+    s = int(stranded[0])
+    # it never won: its provenance moved only as a neighbour's, by (1 - eps_n) per move
+    moves = math.log(float(gng.provenance_[s, 2])) / math.log(1 - LINE.eps_n)
+    assert abs(moves - round(moves)) < 0.05 and round(moves) > 0
+    start_distance = off_line(start_nodes, 100.0, u).min()
+    assert 100 < off_line(gng.weights_[s:s + 1], 100.0, u)[0] < start_distance
+    # the data never reach it, nor the other nodes off the line: what they win is on it
+    won = np.unique(gng.predict(X))
+    far = np.flatnonzero(off_line(gng.weights_, 100.0, u) > 1.0)
+    assert s in far and len(far) > 1 and not set(far.tolist()) & set(won.tolist())
+    assert len(gng.clusters()) == 2
+    # start="data" on the same inputs: nothing off the line
+    data, _, _ = learn_line("data", offset=100.0)
+    assert off_line(data.weights_, 100.0, u).max() < 1e-3
