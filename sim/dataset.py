@@ -538,6 +538,11 @@ class Dataset:
     _loaded: dict = field(default_factory=dict, repr=False)  # robot -> checked arrays
 
     @property
+    def identity(self) -> str:
+        """The dataset's identity: the checksum of its manifest, which holds every file's."""
+        return hashlib.sha256((self.path / MANIFEST).read_bytes()).hexdigest()
+
+    @property
     def robots(self) -> list[int]:
         return [r["id"] for r in self.manifest["robots"]]
 

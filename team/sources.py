@@ -45,6 +45,10 @@ class DatasetSource:
         """All recorded grey frames per robot (for appearance labels)."""
         return self.frames
 
+    def poses(self) -> dict:
+        """The pose (x, y, yaw) of every recorded frame per robot (for the places of nodes)."""
+        return {r: self.dataset.load(r)["poses"] for r in self.frames}
+
 
 class LiveSource:
     """The running campus simulation: one tick per round."""

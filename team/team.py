@@ -54,6 +54,7 @@ class TeamConfig:
     seed: int = 0
     rounds: int = 2500
     gng: GNGParams = field(default_factory=GNGParams)
+    events: tuple = ()           # (round, robot id, "kill" | "join"), in round order
 
     def validate(self) -> None:
         if not self.team:
@@ -70,7 +71,33 @@ class TeamConfig:
             raise TeamConfigError(f"--rounds must be positive, got {self.rounds}")
         if self.seed < 0:
             raise TeamConfigError(f"--seed must be a non-negative whole number, got {self.seed}")
+        self._validate_events()
 
+    def _validate_events(self) -> None:
+        seen = {}
+        for rnd, rid, kind in self.events:
+            option = f"--{kind} {rid}@{rnd}"
+            if kind not in ("kill", "join"):
+                raise TeamConfigError(f"unknown event {kind!r}: events are kill and join")
+            if rid not in self.members:
+                raise TeamConfigError(f"{option}: robot {rid} is not in the team "
+                                      f"({','.join(map(str, self.members))})")
+            if not 0 < rnd < self.rounds:
+                raise TeamConfigError(f"{option}: the round must be between 1 and {self.rounds - 1} "
+                                      f"(the run has {self.rounds} rounds)")
+            if (rid, kind) in seen:
+                raise TeamConfigError(f"{option}: robot {rid} has a {kind} event already")
+            seen[(rid, kind)] = rnd
+        for rid in self.members:
+            join, kill = seen.get((rid, "join")), seen.get((rid, "kill"))
+            if join is not None and kill is not None and kill <= join:
+                raise TeamConfigError(f"--kill {rid}@{kill} comes before --join {rid}@{join}: a robot dies after it joins")
+        if any(kind == "kill" for _, _, kind in self.events):
+            survivors = [r for r in self.team if (r, "kill") not in seen]
+            if not survivors:
+                raise TeamConfigError("every sighted robot is killed: leave at least one alive")
+        if list(self.events) != sorted(self.events):
+            raise TeamConfigError("events must be in round order")
     @property
     def sources(self) -> tuple:
         return tuple(source_name(r) for r in self.team) + (NOISE_SOURCE,)
@@ -80,8 +107,11 @@ class TeamConfig:
         return tuple(self.team) + ((BLIND_ID,) if self.blind else ())
 
     def to_dict(self) -> dict:
-        return {"team": list(self.team), "period": self.period, "blind": self.blind, "seed": self.seed,
-                "rounds": self.rounds, "gng": self.gng.to_dict()}
+        d = {"team": list(self.team), "period": self.period, "blind": self.blind, "seed": self.seed,
+             "rounds": self.rounds, "gng": self.gng.to_dict()}
+        if self.events:  # a run without events keeps the config it always had
+            d["events"] = [{"round": r, "robot": source_name(i), "event": k} for r, i, k in self.events]
+        return d
 
     @classmethod
     def from_dict(cls, d, where: str = "config") -> "TeamConfig":
@@ -92,7 +122,7 @@ class TeamConfig:
         unknown = sorted(set(d) - fields)
         if unknown:
             raise SchemaError(f"{where}.{unknown[0]} is not a team setting (known: {', '.join(sorted(fields))})")
-        missing = sorted(fields - set(d))
+        missing = sorted(fields - set(d) - {"events"})
         if missing:
             raise SchemaError(f"{where}.{missing[0]} is missing")
         team = d["team"]
@@ -104,7 +134,7 @@ class TeamConfig:
         if not isinstance(d["blind"], bool):
             raise SchemaError(f"{where}.blind must be true or false, got {d['blind']!r}")
         config = cls(team=tuple(team), period=d["period"], blind=d["blind"], seed=d["seed"], rounds=d["rounds"],
-                     gng=GNGParams.from_dict(d["gng"], strict=True))
+                     gng=GNGParams.from_dict(d["gng"], strict=True), events=_events_from(d.get("events", []), where))
         config.validate()
         return config
 
@@ -117,6 +147,31 @@ class TeamConfig:
             mem, choice = seq.spawn(2)
             out[rid] = (np.random.default_rng(mem), np.random.default_rng(choice))
         return out
+
+
+def _events_from(items, where: str) -> tuple:
+    if not isinstance(items, list):
+        raise SchemaError(f"{where}.events must be a list, got {items!r}")
+    out = []
+    for k, e in enumerate(items):
+        if (not isinstance(e, dict) or set(e) != {"round", "robot", "event"} or not _is_int(e["round"])
+                or not isinstance(e["robot"], str) or not e["robot"].removeprefix("robot").isdigit()):
+            raise SchemaError(f"{where}.events[{k}] must be {{round, robot, event}}, got {e!r}")
+        out.append((e["round"], int(e["robot"].removeprefix("robot")), e["event"]))
+    return tuple(out)
+
+
+def parse_events(text: str, kind: str) -> list:
+    """``"3@500,1@900"`` -> [(500, 3, kind), (900, 1, kind)] (the --kill and --join options)."""
+    out = []
+    for item in (t.strip() for t in text.split(",") if t.strip()):
+        rid, sep, rnd = item.partition("@")
+        if not sep or not rid.strip().isdigit() or not rnd.strip().isdigit():
+            raise TeamConfigError(f"--{kind} {item!r}: write ID@ROUND, e.g. --{kind} 3@500")
+        out.append((int(rnd), int(rid), kind))
+    if not out:
+        raise TeamConfigError(f"--{kind} is empty: write ID@ROUND, e.g. --{kind} 3@500")
+    return out
 
 
 def _is_int(v) -> bool:
@@ -157,6 +212,9 @@ class Robot:
         self.observers = tuple(observers)
         self.inbox = []
         self.received = 0
+        self.active = True       # learning and sharing; False before it joins and after it dies
+        self.joined_round = 0
+        self.died_round = None
 
     def learn(self, frame) -> None:
         """Step 3 of Algorithm 2: own frame first, then the accepted keyframes."""
@@ -220,17 +278,41 @@ class Robot:
 
 
 def share_percent(robots) -> float:
-    """The paper's share %: 100/n * sum x(i)/z(i) over the n sighted robots."""
-    sighted = [r for r in robots if not r.blind]
+    """The paper's share %: 100/n * sum x(i)/z(i) over the n sighted robots alive."""
+    sighted = [r for r in robots if not r.blind and r.active]
     return float(100.0 * np.mean([x / z for x, z in (r.share() for r in sighted)]))
 
 
 def team_shares(robots) -> dict:
-    """Each share measure averaged over the sighted robots, as the paper's share %:
+    """Each share measure averaged over the sighted robots alive, as the paper's share %:
     100/n * sum of the fractions (the same arithmetic as :func:`share_percent`)."""
-    sighted = [r.shares() for r in robots if not r.blind]
+    sighted = [r.shares() for r in robots if not r.blind and r.active]
     counts = {"share_percent": "not_own", "teammate_percent": "teammate_nodes", "noise_percent": "noise_nodes"}
     return {key: float(100.0 * np.mean([s[n] / s["nodes"] for s in sighted])) for key, n in counts.items()}
+
+
+@dataclass(frozen=True)
+class QueryAnswers:
+    """What every robot's memory answers to a set of query frames (``Team.query``).
+
+    ``robots``: the robots asked, in team order; per query frame (row) and robot
+    (column): ``node`` the best node's index, ``sq_distance`` its squared distance,
+    ``source`` the node's dominant provenance source; per frame, ``answer``: the column
+    of the robot whose best node is nearest (the team's answer; ties to the first)."""
+
+    robots: tuple
+    node: np.ndarray          # int64 [n, R]
+    sq_distance: np.ndarray   # float64 [n, R]
+    source: np.ndarray        # str [n, R]
+    answer: np.ndarray        # int64 [n]
+
+    def answering_robot(self) -> np.ndarray:
+        """The team's answer per frame, as robot names."""
+        return np.asarray(self.robots)[self.answer]
+
+    def answering_source(self) -> np.ndarray:
+        """The dominant source of the team's answer (the answering robot's best node) per frame."""
+        return self.source[np.arange(len(self.answer)), self.answer]
 
 
 class Team:
@@ -246,20 +328,63 @@ class Team:
                        for rid in config.members]
         self.bus = KeyframeBus([r.name for r in self.robots])
         self.round = 0
+        self._events = {}
+        for rnd, rid, kind in config.events:
+            self._events.setdefault(rnd, []).append((rid, kind))
+        joiners = {rid for _, rid, kind in config.events if kind == "join"}
+        for robot in self.robots:
+            if robot.id in joiners:  # idle until its round, then starts from its two noise nodes
+                robot.active = False
+                robot.joined_round = None
 
     def step(self, frames: dict) -> None:
         """One round. ``frames`` maps sighted robot id -> 4800-d float32 frame."""
         t = self.round
+        for rid, kind in self._events.get(t, ()):         # a robot dies or joins at the start of a round
+            robot = self.robot(rid)
+            robot.active = kind == "join"
+            if kind == "join":
+                robot.joined_round = t
+            else:
+                robot.died_round = t
         inboxes = self.bus.deliver()                       # step 2: last round's keyframes
         for robot in self.robots:
+            if not robot.active:                           # nothing is delivered to it
+                continue
             robot.inbox = inboxes.get(robot.name, [])
             robot.learn(None if robot.blind else frames[robot.id])  # steps 1 and 3
         if (t + 1) % self.config.period == 0:              # step 4
             for robot in self.robots:
-                self.bus.broadcast(robot.broadcast(t))
+                if robot.active:
+                    self.bus.broadcast(robot.broadcast(t))
         self.round += 1
         for o in self.observers:
             o.after_round(self)
+
+    def robot(self, robot_id: int) -> Robot:
+        for robot in self.robots:
+            if robot.id == robot_id:
+                return robot
+        raise KeyError(f"robot {robot_id} is not in the team")
+
+    @property
+    def living(self) -> list:
+        return [r for r in self.robots if r.active]
+
+    def query(self, frames: np.ndarray) -> QueryAnswers:
+        """Ask every living robot's memory for the best match of each query frame (n, 4800)."""
+        frames = np.asarray(frames)
+        nodes, dists, sources = [], [], []
+        living = self.living
+        for robot in living:
+            idx, d2 = robot.memory.match(frames)
+            dominant = robot.memory.dominant_source()
+            nodes.append(idx)
+            dists.append(d2)
+            sources.append(np.asarray(robot.sources)[dominant[idx]])
+        dist = np.stack(dists, axis=1)
+        return QueryAnswers(robots=tuple(r.name for r in living), node=np.stack(nodes, axis=1),
+                            sq_distance=dist, source=np.stack(sources, axis=1), answer=np.argmin(dist, axis=1))
 
     def run(self, source, progress: bool = True, desc: str = "rounds") -> "Team":
         """Run ``config.rounds`` rounds, taking frames from ``source(round)``."""

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from sim.dataset import open_dataset
+from team.commands.learn import add_event_options, events_of
 from team.commands.options import add_quiet, int_list, positive
 from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce
 from team.experiments.sweep import check_dataset_fits, curves, grid_specs, prepare_out, run_specs, write_tables
@@ -19,7 +20,9 @@ def cmd_sweep(args) -> int:
     ds = open_dataset(args.dataset)
     rounds = args.rounds or ds.frames
     specs = grid_specs(args.teams, args.periods, args.seeds, rounds, prefix="sweep", loop=args.loop,
-                       frame_skip=args.frame_skip)
+                       frame_skip=args.frame_skip, events=events_of(args))
+    for spec in specs:
+        spec.config().validate()  # every event names a robot of every team, within the run
     check_dataset_fits(ds, rounds, args.loop, args.teams)
     out = prepare_out(Path(args.out), "sweep")
     start = time.perf_counter()
@@ -64,6 +67,7 @@ def add_commands(sub) -> None:
     p.add_argument("--rounds", type=positive("--rounds"), default=None, help="rounds per run (default: the dataset's frames)")
     p.add_argument("--loop", action="store_true", help="replay the patrol for runs longer than the dataset")
     p.add_argument("--frame-skip", action="store_true", help="the paper's optional frame skipping")
+    add_event_options(p)
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
     add_quiet(p)
     p.set_defaults(func=cmd_sweep, paths=("dataset", "out"))

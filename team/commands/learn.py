@@ -12,10 +12,11 @@ from sim.config import CameraConfig, parse_size
 from sim.dataset import open_dataset
 from sim.gl import setup_gl
 from team.commands.options import add_quiet, int_list, positive, whole
+from team.experiments.queries import QUERY_EVERY, QUERY_STRIDE, QueryError, QuerySet
 from team.experiments.run import RunOptions, check_result, run_team
-from team.experiments.sweep import dataset_identity, dataset_record, gng_params
+from team.experiments.sweep import dataset_record, gng_params
 from team.sources import DatasetSource, LiveSource
-from team.team import TeamConfig
+from team.team import TeamConfig, parse_events
 
 
 def _say_where(out: Path, result: dict, seconds: float) -> None:
@@ -32,23 +33,44 @@ def _say_where(out: Path, result: dict, seconds: float) -> None:
     print(f"results in {out}/result.json{figures}")
 
 
-def _run(config: TeamConfig, source, args, extra: dict, options: RunOptions) -> int:
+def _run(config: TeamConfig, source, args, extra: dict, options: RunOptions, queries=None,
+         query_every: int = QUERY_EVERY) -> int:
     start = time.perf_counter()
     result = run_team(config, source, Path(args.out), options=options, progress=not args.quiet,
-                      replace=args.force, extra=extra)
+                      replace=args.force, extra=extra, queries=queries, query_every=query_every)
     _say_where(Path(args.out), result, time.perf_counter() - start)
+    if queries is not None:
+        _say_queries(result["queries"])
     return 0
+
+
+def _say_queries(q: dict) -> None:
+    team = q["team"]["recognition"]
+    print(f"{q['frames']} held-out queries from {q['dataset']}: team recognition "
+          + ", ".join(f"{a} {100 * v:.0f}%" for a, v in team.items())
+          + "; expert rate " + ", ".join(f"{a} {100 * v:.0f}%" for a, v in q["expert_rate"].items()))
+
+
+def events_of(args) -> tuple:
+    """The --kill and --join options as config events, in round order."""
+    events = []
+    if getattr(args, "kill", None):
+        events += parse_events(args.kill, "kill")
+    if getattr(args, "join", None):
+        events += parse_events(args.join, "join")
+    return tuple(sorted(events))
 
 
 def cmd_learn(args) -> int:
     ds = open_dataset(args.dataset)
     rounds = args.rounds if args.rounds is not None else ds.frames
     config = TeamConfig(team=tuple(args.team), period=args.period, blind=args.blind, seed=args.seed,
-                        rounds=rounds, gng=gng_params(args.frame_skip))
+                        rounds=rounds, gng=gng_params(args.frame_skip), events=events_of(args))
     config.validate()
     source = DatasetSource(ds, config.team, rounds, loop=args.loop)
+    queries = QuerySet(open_dataset(args.queries), config.team, args.query_stride, training=ds) if args.queries else None
     return _run(config, source, args, {"dataset": dataset_record(ds, args.loop)},
-                RunOptions(figures=not args.no_figures))
+                RunOptions(figures=not args.no_figures, log_messages=args.log_messages), queries, args.query_every)
 
 
 def _live_source(team, live: dict):
@@ -61,13 +83,14 @@ def _live_source(team, live: dict):
 
 def cmd_live(args) -> int:
     config = TeamConfig(team=tuple(args.team), period=args.period, blind=args.blind, seed=args.seed,
-                        rounds=args.frames, gng=gng_params(args.frame_skip))
+                        rounds=args.frames, gng=gng_params(args.frame_skip), events=events_of(args))
     config.validate()
     w, h = parse_size(args.size)
     live = {"seed": args.seed, "frames": args.frames, "size": [w, h], "gl": args.gl}
     source = _live_source(config.team, live)
     try:
-        return _run(config, source, args, {"live": live}, RunOptions(figures=not args.no_figures))
+        return _run(config, source, args, {"live": live},
+                    RunOptions(figures=not args.no_figures, log_messages=args.log_messages))
     finally:
         source.close()
 
@@ -89,12 +112,13 @@ def cmd_rerun(args) -> int:
         if not isinstance(recorded, dict) or not {"path", "loop", "manifest_sha256"} <= set(recorded):
             raise SchemaError(f"{path}: dataset must hold path, loop and manifest_sha256")
         ds = open_dataset(args.dataset or recorded["path"])
-        if dataset_identity(ds) != recorded["manifest_sha256"]:
+        if ds.identity != recorded["manifest_sha256"]:
             raise InputError(f"{ds.path} is not the dataset this run learned from (its manifest's checksum differs): "
                              f"pass --dataset with that dataset, or record it again from its seed")
         source = DatasetSource(ds, config.team, config.rounds, loop=recorded["loop"])
         extra["dataset"] = dataset_record(ds, recorded["loop"])
-        return _run(config, source, args, extra, options)
+        queries, every = _recorded_queries(result, path, config, ds)
+        return _run(config, source, args, extra, options, queries, every)
     if result.get("source") == "live":
         if args.dataset:
             raise InputError(f"{path} is a live run: it reruns the simulation, --dataset does not apply")
@@ -109,6 +133,20 @@ def cmd_rerun(args) -> int:
     raise SchemaError(f"{path}: source must be 'dataset' or 'live', got {result.get('source')!r}")
 
 
+def _recorded_queries(result: dict, path: Path, config: TeamConfig, ds):
+    """The query set a run was measured with, checked by its dataset's checksum."""
+    q = result.get("queries")
+    if q is None:
+        return None, QUERY_EVERY
+    if not isinstance(q, dict) or not {"dataset", "manifest_sha256", "stride", "every"} <= set(q):
+        raise SchemaError(f"{path}: queries must hold dataset, manifest_sha256, stride and every")
+    qds = open_dataset(q["dataset"])
+    if qds.identity != q["manifest_sha256"]:
+        raise QueryError(f"{qds.path} is not the query dataset this run was measured with "
+                         f"(its manifest's checksum differs): record it again from its seed")
+    return QuerySet(qds, config.team, q["stride"], training=ds), q["every"]
+
+
 def _team_options(p):
     p.add_argument("--team", type=int_list("--team"), default=[1, 2, 3, 4, 5], help="sighted robots, e.g. 1,2,3 (default all five)")
     p.add_argument("--period", type=positive("--period"), default=15, help="rounds between keyframe broadcasts (default 15)")
@@ -116,7 +154,16 @@ def _team_options(p):
     p.add_argument("--seed", type=whole("--seed", 0), default=0, help="run seed (default 0)")
     p.add_argument("--frame-skip", action="store_true", help="the paper's optional frame skipping")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--log-messages", action="store_true", help="write every broadcast keyframe to messages.npz")
+    add_event_options(p)
     _output_options(p)
+
+
+def add_event_options(p):
+    p.add_argument("--kill", default=None, metavar="ID@ROUND,...",
+                   help="robots that die at a round: no frames, broadcasts or deliveries from then on")
+    p.add_argument("--join", default=None, metavar="ID@ROUND,...",
+                   help="robots that join at a round, starting from two noise nodes")
 
 
 def _output_options(p):
@@ -131,7 +178,13 @@ def add_commands(sub) -> None:
     _team_options(p)
     p.add_argument("--rounds", type=positive("--rounds"), default=None, help="rounds to run (default: the dataset's frames)")
     p.add_argument("--loop", action="store_true", help="replay the recorded patrol again for runs longer than it")
-    p.set_defaults(func=cmd_learn, paths=("dataset", "out"))
+    p.add_argument("--queries", default=None, metavar="QUERY_DATASET",
+                   help="measure recognition on held-out frames of a dataset recorded with another seed")
+    p.add_argument("--query-stride", type=positive("--query-stride"), default=QUERY_STRIDE,
+                   help=f"use every K-th frame of the query dataset (default {QUERY_STRIDE})")
+    p.add_argument("--query-every", type=positive("--query-every"), default=QUERY_EVERY,
+                   help=f"rounds between samples of recognition (default {QUERY_EVERY})")
+    p.set_defaults(func=cmd_learn, paths=("dataset", "out", "queries"))
 
     p = sub.add_parser("live", help="learn from the running simulation")
     _team_options(p)

@@ -21,6 +21,7 @@ class ShareTrace(TeamObserver):
     def __init__(self, config: TeamConfig, every: int = 10):
         self.every = every
         self.rounds = config.rounds
+        self.events = bool(config.events)
         self.trace = {"round": [], "team_share_percent": [],
                       "robots": {source_name(r): {"nodes": [], "share_percent": []} for r in config.members}}
 

@@ -33,6 +33,7 @@ from sim.config import ROBOT_AREAS
 from team.experiments.figures import keyframe_montage
 from team.experiments.observers import FLOW_KEYS, ForeignFlows, MessageLog, ShareTrace
 from team.experiments.plots import plot_series
+from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, event_measures, measure
 from team.team import Team, TeamConfig, team_shares
 
 RESULT_FORMAT = "robot-team-result"
@@ -118,6 +119,8 @@ def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference) -> d
         "clusters": len(mem.clusters()),
         "composition": robot.composition(),
         "keyframes_received": robot.received,
+        **({"alive": robot.active, "joined_round": robot.joined_round, "died_round": robot.died_round}
+           if trace.events else {}),
         "appearance_agreement": (agree / counted) if counted else None,
         "appearance_counted": counted,
         "node_labels": labels,
@@ -131,8 +134,13 @@ def check_run_dir(out, replace: bool, option: str = "--out") -> str:
 
 
 def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOptions(), progress: bool = True,
-             extra: dict | None = None, replace: bool = True, owned: bool = False) -> dict:
+             extra: dict | None = None, replace: bool = True, owned: bool = False, queries=None,
+             query_every: int = QUERY_EVERY) -> dict:
     """Run the team on ``source`` and write everything into ``out``; returns the result.
+
+    With ``queries`` (a :class:`team.experiments.queries.QuerySet`), the result gains
+    ``queries`` (recognition, place recall, RMS, expert rate at the end) and
+    ``query_trace`` (recognition every ``query_every`` rounds).
 
     ``replace`` lets a complete earlier run at ``out`` be replaced; ``owned`` says that
     ``out`` lies in this program's own output (a sweep's ``runs/``), where whatever is
@@ -144,7 +152,9 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     observers = [trace]
     flows = ForeignFlows(config) if options.instrument else None
     log = MessageLog() if options.log_messages else None
-    observers += [o for o in (flows, log) if o is not None]
+    query_trace = (QueryTrace(queries, query_every, [r for r, _, _ in config.events]) if queries is not None
+                   else None)
+    observers += [o for o in (flows, log, query_trace) if o is not None]
     team = Team(config, observers=observers)
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
     reference = AppearanceReference(source.recorded())  # built once, used for every robot
@@ -169,9 +179,16 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
         "team_share_percent_late": trace.late_mean(trace.trace["team_share_percent"]),
         "appearance_agreement": _pooled_agreement(sighted),
         "keyframes_sent": team.bus.sent,
+        **({"events": config.to_dict()["events"]} if config.events else {}),
         "trace": trace.trace,
         **(extra or {}),
     }
+    if queries is not None:
+        result["queries"] = {**measure(team, queries, NodePlaces(source.recorded(), source.poses())),
+                             "every": query_every}
+        result["query_trace"] = query_trace.trace
+        if config.events:
+            result["event_measures"] = event_measures(query_trace.trace, config.events, queries)
     if flows is not None:
         for summary in robots:
             if not summary["blind"]:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import ctypes
 import gc
-import hashlib
 import json
 import multiprocessing as mp
 import os
@@ -64,17 +63,21 @@ class RunSpec:
     figures: bool = False
     instrument: bool = False
     log_messages: bool = False
+    events: tuple = ()          # (round, robot id, "kill" | "join")
     tags: dict = field(default_factory=dict)
 
     def config(self) -> TeamConfig:
         return TeamConfig(team=tuple(self.team), period=self.period, blind=self.blind, seed=self.seed,
-                          rounds=self.rounds, gng=gng_params(self.frame_skip))
+                          rounds=self.rounds, gng=gng_params(self.frame_skip), events=tuple(self.events))
 
     def options(self) -> RunOptions:
         return RunOptions(figures=self.figures, instrument=self.instrument, log_messages=self.log_messages)
 
     def to_dict(self) -> dict:
-        return {**asdict(self), "team": list(self.team)}
+        d = {**asdict(self), "team": list(self.team), "events": [list(e) for e in self.events]}
+        if not self.events:
+            d.pop("events")  # a run without events records the spec it always did
+        return d
 
 
 def gng_params(frame_skip: bool) -> GNGParams:
@@ -88,14 +91,9 @@ def team_of(size: int) -> tuple:
     return tuple(range(1, size + 1))
 
 
-def dataset_identity(ds) -> str:
-    """A dataset's identity: the checksum of its manifest, which holds every file's checksum."""
-    return hashlib.sha256((Path(ds.path) / "manifest.json").read_bytes()).hexdigest()
-
-
 def dataset_record(ds, loop: bool) -> dict:
     return {"path": str(ds.path), "seed": ds.manifest["seed"], "frames": ds.frames, "loop": loop,
-            "manifest_sha256": dataset_identity(ds)}
+            "manifest_sha256": ds.identity}
 
 
 def _identity(spec: RunSpec, dataset_sha: str) -> dict:
@@ -210,7 +208,7 @@ def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: 
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise SweepError("two runs of the sweep have the same name: a setting is listed twice")
-    sha = dataset_identity(ds)
+    sha = ds.identity
     results, todo = {}, []
     for spec in specs:
         done = load_result(out / "runs" / spec.name)

@@ -1,0 +1,206 @@
+"""What sharing is worth, measured by queries (the paper's section 3, never tested there).
+
+Held-out query frames come from a dataset recorded with another seed (new speeds,
+light, wobble and parked cars: the same places seen anew), never from the training
+frames. Every robot's memory is asked for its best node for each query frame
+(``Team.query``):
+
+- **recognition**: a query of area k is recognised by a memory when its best node's
+  dominant provenance source is the robot that patrols area k (a noise node is a miss);
+- **place recall@1**: a node's place is the pose of its nearest recorded training frame
+  of its dominant source's robot; a query is placed when it is recognised and its best
+  node's place is within ``PLACE_METRES`` and ``PLACE_DEGREES`` of the query's own pose;
+- **RMS**: the root mean squared pixel difference between a query and its best node;
+- the **team's answer** is the robot whose best node is nearest; the **expert rate** of
+  area k is the share of area-k queries that the team answers through area k's robot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from common.errors import InputError
+from common.frames import FRAME_DIM
+from memory import NOISE_SOURCE
+from sim.config import ROBOT_AREAS
+from team.team import Team, TeamObserver, source_name
+
+QUERY_STRIDE = 5        # every 5th frame of the query dataset (0.5 s apart at 10 fps)
+QUERY_EVERY = 250       # rounds between samples of recognition during a run
+PLACE_METRES = 5.0
+PLACE_DEGREES = 45.0
+
+
+class QueryError(InputError):
+    """Query frames that cannot be used; the message says how to fix it."""
+
+
+class QuerySet:
+    """Every ``stride``-th frame of each team robot's stream in a held-out dataset, as
+    float32 vectors, with the pose, area and patrolling robot of each."""
+
+    def __init__(self, ds, team, stride: int = QUERY_STRIDE, training=None):
+        if stride <= 0:
+            raise QueryError(f"--query-stride must be positive, got {stride}")
+        missing = [r for r in team if r not in ds.robots]
+        if missing:
+            raise QueryError(f"the query dataset {ds.path} has no robot {missing[0]} (it has "
+                             f"{','.join(map(str, ds.robots))}): record it with every robot of --team")
+        if training is not None and (ds.identity == training.identity
+                                     or ds.manifest["seed"] == training.manifest["seed"]):
+            raise QueryError(f"the query dataset {ds.path} has the training dataset's seed "
+                             f"({ds.manifest['seed']}): queries must be held out; record one with another --seed")
+        frames, poses, robots = [], [], []
+        for r in team:
+            data = ds.load(r)
+            frames.append(data["frames"][::stride])
+            poses.append(data["poses"][::stride])
+            robots += [r] * len(frames[-1])
+        self.dataset = ds
+        self.stride = stride
+        self.frames = np.concatenate(frames).reshape(-1, FRAME_DIM).astype(np.float32) / np.float32(255.0)
+        self.poses = np.concatenate(poses)
+        self.robot = np.asarray(robots)
+        self.areas = [ROBOT_AREAS[r] for r in team]
+        self.area = np.asarray([ROBOT_AREAS[r] for r in robots])
+        self.truth = np.asarray([source_name(r) for r in robots])  # the source that recognises each query
+
+    def record(self) -> dict:
+        return {"dataset": str(self.dataset.path), "manifest_sha256": self.dataset.identity,
+                "frames": int(len(self.frames)), "stride": self.stride, "areas": list(self.areas)}
+
+
+class NodePlaces:
+    """The place of every node of a memory: the pose of its nearest recorded training
+    frame of its dominant source's robot (NaN for a noise node)."""
+
+    def __init__(self, training_frames: dict, training_poses: dict):
+        self.frames = {r: f.reshape(len(f), -1).astype(np.float32) / np.float32(255.0)
+                       for r, f in training_frames.items()}
+        self.sq = {r: np.einsum("ij,ij->i", f, f) for r, f in self.frames.items()}
+        self.poses = training_poses
+
+    def of(self, robot) -> np.ndarray:
+        mem = robot.memory
+        weights = mem.weights_
+        dominant = np.asarray(robot.sources)[mem.dominant_source()]
+        places = np.full((len(weights), 3), np.nan)
+        for src in set(dominant) - {NOISE_SOURCE}:
+            rid = int(src.removeprefix("robot"))
+            if rid not in self.frames:
+                continue
+            rows = np.flatnonzero(dominant == src)
+            f = self.frames[rid]
+            d2 = self.sq[rid][None, :] - 2.0 * weights[rows] @ f.T
+            places[rows] = self.poses[rid][np.argmin(d2, axis=1)]
+        return places
+
+
+def _placed(node_places: np.ndarray, query_poses: np.ndarray) -> np.ndarray:
+    dist = np.hypot(*(node_places[:, :2] - query_poses[:, :2]).T)
+    turn = np.abs((node_places[:, 2] - query_poses[:, 2] + np.pi) % (2 * np.pi) - np.pi)
+    ok = (dist <= PLACE_METRES) & (np.degrees(turn) <= PLACE_DEGREES)
+    return ok & np.isfinite(node_places[:, 0])
+
+
+def _by_area(values: np.ndarray, areas: np.ndarray, names) -> dict:
+    return {a: float(np.mean(values[areas == a])) for a in names}
+
+
+def _rms_by_area(sq: np.ndarray, areas: np.ndarray, names) -> dict:
+    return {a: float(np.sqrt(np.mean(sq[areas == a]) / FRAME_DIM)) for a in names}
+
+
+def recognition(team: Team, queries: QuerySet) -> dict:
+    """Per robot and for the team: the share of each area's queries recognised."""
+    ans = team.query(queries.frames)
+    hit = ans.source == queries.truth[:, None]
+    out = {"robots": {name: _by_area(hit[:, j], queries.area, queries.areas) for j, name in enumerate(ans.robots)}}
+    out["team"] = _by_area(ans.answering_source() == queries.truth, queries.area, queries.areas)
+    return out
+
+
+def measure(team: Team, queries: QuerySet, places: NodePlaces) -> dict:
+    """Recognition, place recall@1 and RMS per robot and for the team, and the expert rate."""
+    ans = team.query(queries.frames)
+    n = len(queries.frames)
+    hit = ans.source == queries.truth[:, None]
+    placed = np.zeros_like(hit)
+    for j, robot in enumerate(team.living):
+        placed[:, j] = hit[:, j] & _placed(places.of(robot)[ans.node[:, j]], queries.poses)
+    robots = {}
+    for j, name in enumerate(ans.robots):
+        robots[name] = {"recognition": _by_area(hit[:, j], queries.area, queries.areas),
+                        "place_recall": _by_area(placed[:, j], queries.area, queries.areas),
+                        "rms": _rms_by_area(ans.sq_distance[:, j], queries.area, queries.areas)}
+    rows = np.arange(n)
+    answer = ans.answer
+    team_result = {"recognition": _by_area(hit[rows, answer], queries.area, queries.areas),
+                   "place_recall": _by_area(placed[rows, answer], queries.area, queries.areas),
+                   "rms": _rms_by_area(ans.sq_distance[rows, answer], queries.area, queries.areas)}
+    expert = np.asarray(ans.robots)[answer] == queries.truth
+    return {**queries.record(), "robots": robots, "team": team_result,
+            "expert_rate": _by_area(expert, queries.area, queries.areas),
+            "place_threshold": {"metres": PLACE_METRES, "degrees": PLACE_DEGREES}}
+
+
+RECOGNISES = 0.5  # a joiner "recognises" an area once it recognises half of its queries
+
+
+class QueryTrace(TeamObserver):
+    """Team and per-robot recognition (and RMS) of the living robots every ``every``
+    rounds, and just before each event (a death or a join), so that what a robot knew
+    at its death is measured."""
+
+    def __init__(self, queries: QuerySet, every: int = QUERY_EVERY, event_rounds=()):
+        if every <= 0:
+            raise QueryError(f"--query-every must be positive, got {every}")
+        self.queries = queries
+        self.every = every
+        self.event_rounds = set(event_rounds)
+        self.trace = []
+
+    def after_round(self, team: Team) -> None:
+        if team.round % self.every == 0 or team.round in self.event_rounds:
+            self.trace.append({"round": team.round, **recognition(team, self.queries)})
+
+
+def event_measures(trace: list, events, queries: QuerySet) -> dict:
+    """Retention after each death and learning after each join, from the query trace.
+
+    - after a death of robot d at round R: the survivors' mean recognition of d's area
+      at each traced round from R on, beside d's own recognition of it at death (the
+      sample taken just before R); the half-life is the number of rounds until the
+      survivors' recognition first falls to half of its value at R (None if it never
+      does within the run);
+    - after a join of robot j at round R: per teammate's area, the rounds until j first
+      recognises at least ``RECOGNISES`` of that area's queries (None if never)."""
+    out = {"deaths": [], "joins": []}
+    for rnd, rid, kind in events:
+        name = source_name(rid)
+        area = ROBOT_AREAS.get(rid)
+        if kind == "kill" and area in queries.areas:
+            before = [t for t in trace if t["round"] == rnd]
+            own = before[0]["robots"][name][area] if before and name in before[0]["robots"] else None
+            curve = []
+            for t in trace:
+                if t["round"] < rnd:
+                    continue
+                mates = [v[area] for r, v in t["robots"].items() if r != name]
+                if mates:
+                    curve.append({"round": t["round"], "survivors_recognition": float(np.mean(mates))})
+            start = curve[0]["survivors_recognition"] if curve else None
+            half = next((c["round"] - rnd for c in curve if start and c["survivors_recognition"] <= start / 2), None)
+            out["deaths"].append({"robot": name, "round": rnd, "area": area, "own_recognition_at_death": own,
+                                  "curve": curve, "half_life_rounds": half})
+        elif kind == "join":
+            learned = {}
+            for a in queries.areas:
+                if a == area:
+                    continue
+                first = next((t["round"] for t in trace if t["round"] >= rnd and name in t["robots"]
+                              and t["robots"][name][a] >= RECOGNISES), None)
+                learned[a] = None if first is None else first - rnd
+            out["joins"].append({"robot": name, "round": rnd, "rounds_to_recognise": learned,
+                                 "threshold": RECOGNISES})
+    return out
