@@ -9,6 +9,7 @@ so a transport between processes (a socket, ROS) can carry the same messages: se
 from __future__ import annotations
 
 import base64
+import json
 from collections import defaultdict
 from dataclasses import dataclass
 
@@ -37,6 +38,16 @@ class KeyframeMessage:
     def to_json(self) -> dict:
         return {"sender": self.sender, "round": self.round, "image": base64.b64encode(self.image).decode("ascii"),
                 "provenance": list(self.provenance), "sources": list(self.sources)}
+
+    def encoded_size(self) -> int:
+        """Bytes of ``json.dumps(self.to_json())``, without encoding the image: base64 of n
+        bytes is 4 * ceil(n / 3) characters, none of which JSON escapes."""
+        head = json.dumps({**self.to_json_without_image(), "image": ""})
+        return len(head.encode()) + 4 * ((len(self.image) + 2) // 3)
+
+    def to_json_without_image(self) -> dict:
+        return {"sender": self.sender, "round": self.round, "provenance": list(self.provenance),
+                "sources": list(self.sources)}
 
     @classmethod
     def from_json(cls, d: dict) -> "KeyframeMessage":

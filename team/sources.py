@@ -34,6 +34,7 @@ class DatasetSource:
             raise SourceError(f"{rounds} rounds but the dataset has {dataset.frames} frames per robot: "
                              f"pass --loop to replay the patrol, or record a longer dataset")
         self.dataset = dataset
+        self.fps = float(dataset.manifest["fps"])  # frames per second of simulated time
         self.frames = {r: dataset.load(r)["frames"] for r in robots}
         self.n = dataset.frames
 
@@ -58,6 +59,7 @@ class LiveSource:
     def __init__(self, robots, seed: int, rounds: int, camera: CameraConfig | None = None):
         self._preprocess = preprocess
         self.config = SimConfig(seed=seed, robots=tuple(robots), frames=rounds, camera=camera or CameraConfig())
+        self.fps = float(self.config.fps)
         self.sim = CampusSim(self.config)
         self.robots = tuple(robots)
         self._seen = {r: [] for r in robots}

@@ -100,3 +100,23 @@ def test_a_sweep_applies_events_to_every_run_and_resumes_only_its_own(small_data
         assert "events" not in json.loads(p.read_text())
     res = run_cli(*args, "--kill", "3@40")
     assert res.returncode == 2 and "robot 3 is not in the team" in res.stderr
+
+
+def test_bandwidth_counts_the_encoded_messages(small_dataset, tmp_path):
+    from team.messages import KeyframeMessage
+
+    result = _learn(small_dataset, tmp_path / "run", "--period", 10)
+    with np.load(tmp_path / "run" / "messages.npz") as z:
+        sources = tuple(str(s) for s in z["sources"])
+        sizes = {}
+        for sender, rnd, image, prov in zip(z["sender"], z["round"], z["image"], z["provenance"]):
+            msg = KeyframeMessage.make(str(sender), int(rnd), image, prov, sources)
+            sizes[str(sender)] = sizes.get(str(sender), 0) + len(json.dumps(msg.to_json()).encode())
+    bw = result["bandwidth"]
+    assert bw["fps"] == 10.0 and bw["seconds"] == pytest.approx(15.0)
+    for name, entry in bw["robots"].items():
+        assert entry["bytes_sent"] == sizes[name] and entry["messages"] == 15
+        assert entry["raw_video_bytes_per_s"] == 4800 * 10
+        # One float32 keyframe every second is about half the raw grey video.
+        assert entry["vs_raw_video"] == pytest.approx(sizes[name] / 15.0 / 48000)
+        assert 0 < entry["png_video_bytes_per_s"] < entry["raw_video_bytes_per_s"]

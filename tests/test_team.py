@@ -154,6 +154,7 @@ def test_messages_are_plain_data():
     wire = json.dumps(msg.to_json())
     back = KeyframeMessage.from_json(json.loads(wire))
     assert back == msg
+    assert msg.encoded_size() == len(wire.encode())  # the bandwidth counted is the bytes encoded
     np.testing.assert_array_equal(back.vector(), np.linspace(0, 1, 4800, dtype=np.float32))
 
 

@@ -6,6 +6,7 @@ the robots learn; a run without them pays nothing for them.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from team.team import Team, TeamConfig, TeamObserver, share_percent, source_name
@@ -51,6 +52,36 @@ class MessageLog(TeamObserver):
 
     def on_broadcast(self, robot, message) -> None:
         self.messages.append(message)
+
+
+class Bandwidth(TeamObserver):
+    """Bytes each robot sends, as the message format encodes them (``to_json``)."""
+
+    def __init__(self, config: TeamConfig):
+        self.messages = {source_name(r): 0 for r in config.members}
+        self.bytes = dict.fromkeys(self.messages, 0)
+
+    def on_broadcast(self, robot, message) -> None:
+        self.messages[robot.name] += 1
+        self.bytes[robot.name] += message.encoded_size()
+
+    def summary(self, recorded: dict, rounds: int, fps: float) -> dict:
+        """Per robot: what it sent per second of simulated time, against streaming its own
+        80x60 grey video at ``fps``, raw and as PNG frames (the mean size of every 25th)."""
+        seconds = rounds / fps
+        robots = {}
+        for name, sent in self.bytes.items():
+            rid = int(name.removeprefix("robot"))
+            entry = {"messages": self.messages[name], "bytes_sent": sent, "bytes_per_s": sent / seconds}
+            if rid in recorded:
+                frames = np.asarray(recorded[rid])
+                raw = frames[0].size * fps
+                png = np.mean([len(cv2.imencode(".png", f)[1]) for f in frames[::25]]) * fps
+                entry.update({"raw_video_bytes_per_s": float(raw), "png_video_bytes_per_s": float(png),
+                              "vs_raw_video": sent / seconds / raw, "vs_png_video": sent / seconds / png})
+            robots[name] = entry
+        return {"fps": fps, "seconds": seconds, "encoding": "KeyframeMessage.to_json (float32 keyframe, base64)",
+                "robots": robots}
 
 
 FLOW_KEYS = ("own_inputs", "keyframe_inputs", "own_taken_over", "foreign_overwritten", "foreign_won_back",

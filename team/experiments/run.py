@@ -31,7 +31,7 @@ from common.files import StagedDirectory, check_output_dir, write_json, write_np
 from memory import NOISE_SOURCE, draw_memory, load_memory_arrays
 from sim.config import ROBOT_AREAS
 from team.experiments.figures import keyframe_montage
-from team.experiments.observers import FLOW_KEYS, ForeignFlows, MessageLog, ShareTrace
+from team.experiments.observers import FLOW_KEYS, Bandwidth, ForeignFlows, MessageLog, ShareTrace
 from team.experiments.plots import plot_series
 from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, event_measures, measure
 from team.team import Team, TeamConfig, team_shares
@@ -149,7 +149,8 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     if not owned:
         check_run_dir(out, replace=replace)
     trace = ShareTrace(config, options.trace_every)
-    observers = [trace]
+    bandwidth = Bandwidth(config)
+    observers = [trace, bandwidth]
     flows = ForeignFlows(config) if options.instrument else None
     log = MessageLog() if options.log_messages else None
     query_trace = (QueryTrace(queries, query_every, [r for r, _, _ in config.events]) if queries is not None
@@ -179,6 +180,7 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
         "team_share_percent_late": trace.late_mean(trace.trace["team_share_percent"]),
         "appearance_agreement": _pooled_agreement(sighted),
         "keyframes_sent": team.bus.sent,
+        "bandwidth": bandwidth.summary(source.recorded(), config.rounds, source.fps),
         **({"events": config.to_dict()["events"]} if config.events else {}),
         "trace": trace.trace,
         **(extra or {}),
