@@ -1,6 +1,7 @@
 """Shared fixtures: datasets recorded once per test session (real MuJoCo rendering)."""
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -16,6 +17,20 @@ def run_cli(*args, timeout=600, **kwargs):
     """Run ``python -m team ARGS`` in a fresh process; returns the CompletedProcess."""
     return subprocess.run([sys.executable, "-m", "team", *map(str, args)], cwd=kwargs.pop("cwd", ROOT),
                           capture_output=True, text=True, timeout=timeout, **kwargs)
+
+
+def _ctrl_c_as_a_terminal_gives_it():
+    # A test runner started in the background of a script inherits SIGINT ignored, and
+    # so would every program it starts: give the program Ctrl-C as a terminal would.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def popen_cli(*args, **kwargs):
+    """Start ``python -m team ARGS`` (to be interrupted or killed by the test), with
+    Ctrl-C at its default, whatever the test runner inherited."""
+    return subprocess.Popen([sys.executable, "-m", "team", *map(str, args)], cwd=kwargs.pop("cwd", ROOT),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=_ctrl_c_as_a_terminal_gives_it, **kwargs)
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,6 @@ import json
 import os
 import shutil
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -15,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, run_cli
+from conftest import ROOT, popen_cli, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -116,9 +115,8 @@ def test_interrupted_learn_keeps_the_previous_complete_run(small_dataset, tmp_pa
     assert _learn(small_dataset, out, "--no-figures").returncode == 0
     before = _snapshot(out)
     # A run far longer than the wait: 200,000 rounds of a looped patrol.
-    proc = subprocess.Popen([sys.executable, "-m", "team", "learn", str(small_dataset.path), "--team", "1,2",
-                             "--rounds", "200000", "--loop", "--no-figures", "--force", "--out", str(out)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = popen_cli("learn", small_dataset.path, "--team", "1,2", "--rounds", 200000, "--loop", "--no-figures",
+                     "--force", "--out", out)
     try:
         _wait_for_stderr(proc, "round")  # its progress bar: the team is learning
         proc.send_signal(signal.SIGINT)
@@ -217,10 +215,8 @@ def test_sweep_into_another_commands_output_is_refused(small_dataset, tmp_path):
 
 def _long_sweep(ds, out, **popen):
     """24 runs of 20,000 looped rounds: minutes of work, against a wait for the workers to start."""
-    return subprocess.Popen([sys.executable, "-m", "team", "sweep", str(ds.path), "--out", str(out),
-                             "--teams", "2,3", "--periods", "5,25", "--seeds", "6", "--rounds", "20000", "--loop",
-                             "--jobs", "2", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            **popen)
+    return popen_cli("sweep", ds.path, "--out", out, "--teams", "2,3", "--periods", "5,25", "--seeds", 6,
+                     "--rounds", 20000, "--loop", "--jobs", 2, "--quiet", **popen)
 
 
 def _children(pid: int) -> set:
@@ -230,14 +226,25 @@ def _children(pid: int) -> set:
     return kids
 
 
+def _ignores_ctrl_c(pid: int) -> bool:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigIgn:"):
+            return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+    return False
+
+
 def _wait_for_workers(proc, jobs: int = 2, limit: float = 300.0) -> set:
-    """The pool's workers, once they are all up and working (a run directory is being built)."""
+    """The pool's workers, once they are all up, and the main process takes Ctrl-C again
+    (it ignores Ctrl-C only while it spawns them, and they start ignoring it)."""
     deadline = time.monotonic() + limit
     while True:
         assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read().decode()
-        workers = {k for k in _children(proc.pid) if b"multiprocessing" in Path(f"/proc/{k}/cmdline").read_bytes()
-                   and b"resource_tracker" not in Path(f"/proc/{k}/cmdline").read_bytes()}
-        if len(workers) >= jobs:
+        try:
+            workers = {k for k in _children(proc.pid)
+                       if b"spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes() and _ignores_ctrl_c(k)}
+        except OSError:  # a process ended while it was read: look again
+            workers = set()
+        if len(workers) >= jobs and not _ignores_ctrl_c(proc.pid):
             return workers
         time.sleep(0.05)
 

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, run_cli
+from conftest import ROOT, popen_cli, run_cli
 
 
 def _files(d):
@@ -110,8 +110,7 @@ def test_interrupted_dataset_is_never_taken_for_complete(tmp_path, sig):
 
     out = tmp_path / "ds"
     # 20,000 frames: minutes of recording, against a wait for its first written frames.
-    proc = subprocess.Popen([sys.executable, "-m", "team", "dataset", "--out", str(out), "--frames", "20000", "--quiet"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = popen_cli("dataset", "--out", out, "--frames", 20000, "--quiet")
     deadline = time.monotonic() + 300
     while not any(p.stat().st_size > 0 for p in tmp_path.glob(".ds.partial-*/robot*.mp4")):
         assert time.monotonic() < deadline and proc.poll() is None, "the recording never started"

@@ -3,14 +3,12 @@
 import csv
 import json
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 
-from conftest import ROOT, run_cli
+from conftest import popen_cli, run_cli
 from team.experiments.reproduce import Scale, reproduce
 from team.experiments.sweep import ROBOT_COLUMNS, prepare_out
 
@@ -41,21 +39,21 @@ def test_sweep_writes_one_row_per_robot_per_run(small_dataset, tmp_path):
 
 def test_interrupted_sweep_resumes_without_redoing_runs(small_dataset, tmp_path):
     whole, cut = tmp_path / "whole", tmp_path / "cut"
-    assert _sweep(small_dataset, whole).returncode == 0
-    proc = subprocess.Popen([sys.executable, "-m", "team", "sweep", str(small_dataset.path), "--out", str(cut),
-                             "--teams", "2,3", "--periods", "5,25", "--seeds", "2", "--rounds", "200",
-                             "--jobs", "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # 24 runs one after another, against a wait for the third result: far more work left.
+    grid = ["--teams", "2,3", "--periods", "5,25", "--seeds", 6, "--rounds", 200]
+    assert run_cli("sweep", small_dataset.path, "--out", whole, *grid, "--jobs", 2, "--quiet").returncode == 0
+    proc = popen_cli("sweep", small_dataset.path, "--out", cut, *grid, "--jobs", 1, "--quiet")
     deadline = time.time() + 120
     while time.time() < deadline and len(list(cut.glob("runs/*/result.json"))) < 3:
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=60)
     done = {p.parent.name: p.stat().st_mtime_ns for p in cut.glob("runs/*/result.json")}
-    assert 3 <= len(done) < 8, "the sweep was not interrupted part-way"
+    assert 3 <= len(done) < 24, "the sweep was not interrupted part-way"
     # A half-written result does not count as done.
     half = sorted(done)[0]
     (cut / "runs" / half / "result.json").write_text('{"format": "robot-team-result", "format_')
-    res = _sweep(small_dataset, cut)
+    res = run_cli("sweep", small_dataset.path, "--out", cut, *grid, "--jobs", 2, "--quiet")
     assert res.returncode == 0, res.stderr
     for name, mtime in done.items():
         if name != half:

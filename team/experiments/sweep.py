@@ -125,7 +125,6 @@ def _die_with_parent(parent: int) -> None:
     the main process ``parent`` dies, even by SIGKILL (Linux's parent-death signal, and a
     watcher), including before this worker got here."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by the main process while spawning
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
@@ -233,16 +232,19 @@ def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: 
 
 
 def _run_pool(ds, out: Path, todo, jobs: int, results: dict, bar) -> None:
-    # The workers start with Ctrl-C blocked (a signal mask is inherited), so a Ctrl-C to the
-    # process group while one is still starting cannot kill it half-way through Python's
-    # start-up; the main process gets it as soon as the pool is up.
-    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    # The workers start with Ctrl-C ignored (an ignored signal stays ignored through exec;
+    # a blocked one does not stay blocked), so a Ctrl-C to the process group while one is
+    # still starting cannot kill it half-way through Python's start-up. The main process
+    # ignores Ctrl-C only while it spawns them.
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
         pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
                                    initializer=_die_with_parent, initargs=(os.getpid(),))
         pending = {pool.submit(execute, str(ds.path), s, str(out / "runs" / s.name)): s for s in todo}
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        if main:
+            signal.signal(signal.SIGINT, previous)
     try:
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
