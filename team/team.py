@@ -270,8 +270,8 @@ class Robot:
         comp = self.composition()
         z = sum(comp.values())
         noise = comp[NOISE_SOURCE]
-        teammates = z - noise - comp.get(self.own, 0)
-        x, _ = self.share()
+        x = z - comp.get(self.own, 0)  # not from the own camera: x(i) of share(), from the same count
+        teammates = x - noise
         return {"nodes": z, "not_own": x, "teammate_nodes": teammates, "noise_nodes": noise,
                 "share_percent": 100.0 * x / z, "teammate_percent": 100.0 * teammates / z,
                 "noise_percent": 100.0 * noise / z}
