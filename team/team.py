@@ -315,6 +315,25 @@ class QueryAnswers:
         return self.source[np.arange(len(self.answer)), self.answer]
 
 
+def query_memories(askers, frames: np.ndarray) -> QueryAnswers:
+    """Ask each of ``askers`` (anything with ``name``, ``memory`` and ``sources``: a robot,
+    a baseline's memory) for the best match of each query frame (n, 4800)."""
+    frames = np.asarray(frames)
+    askers = list(askers)
+    if not askers:
+        raise ValueError("no memory to ask: every robot of the team is dead or not yet joined")
+    nodes, dists, sources = [], [], []
+    for asker in askers:
+        idx, d2 = asker.memory.match(frames)
+        dominant = asker.memory.dominant_source()
+        nodes.append(idx)
+        dists.append(d2)
+        sources.append(np.asarray(asker.sources)[dominant[idx]])
+    dist = np.stack(dists, axis=1)
+    return QueryAnswers(robots=tuple(a.name for a in askers), node=np.stack(nodes, axis=1),
+                        sq_distance=dist, source=np.stack(sources, axis=1), answer=np.argmin(dist, axis=1))
+
+
 class Team:
     """Robots, an in-process keyframe bus and a round clock."""
 
@@ -373,18 +392,7 @@ class Team:
 
     def query(self, frames: np.ndarray) -> QueryAnswers:
         """Ask every living robot's memory for the best match of each query frame (n, 4800)."""
-        frames = np.asarray(frames)
-        nodes, dists, sources = [], [], []
-        living = self.living
-        for robot in living:
-            idx, d2 = robot.memory.match(frames)
-            dominant = robot.memory.dominant_source()
-            nodes.append(idx)
-            dists.append(d2)
-            sources.append(np.asarray(robot.sources)[dominant[idx]])
-        dist = np.stack(dists, axis=1)
-        return QueryAnswers(robots=tuple(r.name for r in living), node=np.stack(nodes, axis=1),
-                            sq_distance=dist, source=np.stack(sources, axis=1), answer=np.argmin(dist, axis=1))
+        return query_memories(self.living, frames)
 
     def run(self, source, progress: bool = True, desc: str = "rounds") -> "Team":
         """Run ``config.rounds`` rounds, taking frames from ``source(round)``."""

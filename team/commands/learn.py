@@ -45,10 +45,15 @@ def _run(config: TeamConfig, source, args, extra: dict, options: RunOptions, que
 
 
 def _say_queries(q: dict) -> None:
-    team = q["team"]["recognition"]
-    print(f"{q['frames']} held-out queries from {q['dataset']}: team recognition "
-          + ", ".join(f"{a} {100 * v:.0f}%" for a, v in team.items())
-          + "; expert rate " + ", ".join(f"{a} {100 * v:.0f}%" for a, v in q["expert_rate"].items()))
+    def pct(d):
+        return ", ".join(f"{a} {100 * v:.0f}%" for a, v in d.items())
+
+    print(f"{q['frames']} held-out queries from {q['dataset']}: team recognition {pct(q['team']['recognition'])}; "
+          f"expert rate {pct(q['expert_rate'])}")
+    print(f"without sharing: team recognition {pct(q['no_sharing']['team']['recognition'])}; "
+          f"expert rate {pct(q['no_sharing']['expert_rate'])}")
+    if "central" in q:
+        print(f"central memory: recognition {pct(q['central']['recognition'])}")
 
 
 def events_of(args) -> tuple:
@@ -70,7 +75,8 @@ def cmd_learn(args) -> int:
     source = DatasetSource(ds, config.team, rounds, loop=args.loop)
     queries = QuerySet(open_dataset(args.queries), config.team, args.query_stride, training=ds) if args.queries else None
     return _run(config, source, args, {"dataset": dataset_record(ds, args.loop)},
-                RunOptions(figures=not args.no_figures, log_messages=args.log_messages), queries, args.query_every)
+                RunOptions(figures=not args.no_figures, log_messages=args.log_messages, central=args.central), queries,
+                args.query_every)
 
 
 def _live_source(team, live: dict):
@@ -90,7 +96,7 @@ def cmd_live(args) -> int:
     source = _live_source(config.team, live)
     try:
         return _run(config, source, args, {"live": live},
-                    RunOptions(figures=not args.no_figures, log_messages=args.log_messages))
+                    RunOptions(figures=not args.no_figures, log_messages=args.log_messages, central=args.central))
     finally:
         source.close()
 
@@ -155,6 +161,8 @@ def _team_options(p):
     p.add_argument("--frame-skip", action="store_true", help="the paper's optional frame skipping")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--log-messages", action="store_true", help="write every broadcast keyframe to messages.npz")
+    p.add_argument("--central", action="store_true",
+                   help="also learn a central memory fed every broadcast keyframe (the paper's alternative)")
     add_event_options(p)
     _output_options(p)
 

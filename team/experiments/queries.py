@@ -23,7 +23,7 @@ from common.errors import InputError
 from common.frames import FRAME_DIM
 from memory import NOISE_SOURCE
 from sim.config import ROBOT_AREAS
-from team.team import Team, TeamObserver, source_name
+from team.team import Team, TeamObserver, query_memories, source_name
 
 QUERY_STRIDE = 5        # every 5th frame of the query dataset (0.5 s apart at 10 fps)
 QUERY_EVERY = 250       # rounds between samples of recognition during a run
@@ -112,22 +112,35 @@ def _rms_by_area(sq: np.ndarray, areas: np.ndarray, names) -> dict:
 
 
 def recognition(team: Team, queries: QuerySet) -> dict:
-    """Per robot and for the team: the share of each area's queries recognised."""
+    """Per living robot and for the team: the share of each area's queries recognised;
+    per living robot, the RMS distance of each area's queries to its best nodes."""
     ans = team.query(queries.frames)
     hit = ans.source == queries.truth[:, None]
     out = {"robots": {name: _by_area(hit[:, j], queries.area, queries.areas) for j, name in enumerate(ans.robots)}}
     out["team"] = _by_area(ans.answering_source() == queries.truth, queries.area, queries.areas)
+    out["rms"] = {name: _rms_by_area(ans.sq_distance[:, j], queries.area, queries.areas)
+                  for j, name in enumerate(ans.robots)}
     return out
 
 
 def measure(team: Team, queries: QuerySet, places: NodePlaces) -> dict:
-    """Recognition, place recall@1 and RMS per robot and for the team, and the expert rate."""
-    ans = team.query(queries.frames)
+    """Recognition, place recall@1 and RMS per living robot and for the team, and the expert rate."""
+    return {**queries.record(), **memory_measures(team.living, queries, places),
+            "place_threshold": {"metres": PLACE_METRES, "degrees": PLACE_DEGREES}}
+
+
+def memory_measures(askers, queries: QuerySet, places: NodePlaces) -> dict:
+    """The query measures of any memories (``askers``: robots, or a baseline's memories,
+    each with ``name``, ``memory`` and ``sources``): per memory, recognition, place recall
+    and RMS by area; for the set, the same of its answer (the nearest best node) and the
+    expert rate (the share of each area's queries answered through that area's robot)."""
+    askers = list(askers)
+    ans = query_memories(askers, queries.frames)
     n = len(queries.frames)
     hit = ans.source == queries.truth[:, None]
     placed = np.zeros_like(hit)
-    for j, robot in enumerate(team.living):
-        placed[:, j] = hit[:, j] & _placed(places.of(robot)[ans.node[:, j]], queries.poses)
+    for j, asker in enumerate(askers):
+        placed[:, j] = hit[:, j] & _placed(places.of(asker)[ans.node[:, j]], queries.poses)
     robots = {}
     for j, name in enumerate(ans.robots):
         robots[name] = {"recognition": _by_area(hit[:, j], queries.area, queries.areas),
@@ -139,9 +152,35 @@ def measure(team: Team, queries: QuerySet, places: NodePlaces) -> dict:
                    "place_recall": _by_area(placed[rows, answer], queries.area, queries.areas),
                    "rms": _rms_by_area(ans.sq_distance[rows, answer], queries.area, queries.areas)}
     expert = np.asarray(ans.robots)[answer] == queries.truth
-    return {**queries.record(), "robots": robots, "team": team_result,
-            "expert_rate": _by_area(expert, queries.area, queries.areas),
-            "place_threshold": {"metres": PLACE_METRES, "degrees": PLACE_DEGREES}}
+    return {"robots": robots, "team": team_result, "expert_rate": _by_area(expert, queries.area, queries.areas)}
+
+
+def raw_frame_bound(training_frames: dict, training_poses: dict, queries: QuerySet, chunk: int = 512) -> dict:
+    """The raw-frame bound: what a memory holding every recorded training frame of every
+    robot would answer. Per area: recognition (the nearest training frame is from the
+    area's robot), place recall (and its pose is within the place threshold) and RMS."""
+    robots = sorted(training_frames)
+    flat = [training_frames[r].reshape(len(training_frames[r]), -1).astype(np.float32) / np.float32(255.0)
+            for r in robots]
+    frames = np.vstack(flat)
+    owner = np.concatenate([[source_name(r)] * len(f) for r, f in zip(robots, flat)])
+    poses = np.vstack([training_poses[r] for r in robots])
+    sq = np.einsum("ij,ij->i", frames, frames)
+    X = queries.frames
+    best = np.empty(len(X), dtype=np.int64)
+    d2 = np.empty(len(X))
+    for k in range(0, len(X), chunk):
+        x = X[k:k + chunk]
+        d = sq[None, :] - 2.0 * (x @ frames.T)
+        j = np.argmin(d, axis=1)
+        best[k:k + chunk] = j
+        diff = frames[j].astype(np.float64) - x.astype(np.float64)
+        d2[k:k + chunk] = np.einsum("ij,ij->i", diff, diff)
+    hit = owner[best] == queries.truth
+    placed = hit & _placed(poses[best], queries.poses)
+    return {"recognition": _by_area(hit, queries.area, queries.areas),
+            "place_recall": _by_area(placed, queries.area, queries.areas),
+            "rms": _rms_by_area(d2, queries.area, queries.areas), "training_frames": int(len(frames))}
 
 
 RECOGNISES = 0.5  # a joiner "recognises" an area once it recognises half of its queries
@@ -180,19 +219,22 @@ def event_measures(trace: list, events, queries: QuerySet) -> dict:
         name = source_name(rid)
         area = ROBOT_AREAS.get(rid)
         if kind == "kill" and area in queries.areas:
-            before = [t for t in trace if t["round"] == rnd]
-            own = before[0]["robots"][name][area] if before and name in before[0]["robots"] else None
+            before = [t for t in trace if t["round"] == rnd and name in t["robots"]]
+            own = before[0]["robots"][name][area] if before else None
+            own_rms = before[0]["rms"][name][area] if before else None
             curve = []
             for t in trace:
                 if t["round"] < rnd:
                     continue
-                mates = [v[area] for r, v in t["robots"].items() if r != name]
+                mates = [r for r in t["robots"] if r != name]
                 if mates:
-                    curve.append({"round": t["round"], "survivors_recognition": float(np.mean(mates))})
+                    curve.append({"round": t["round"],
+                                  "survivors_recognition": float(np.mean([t["robots"][r][area] for r in mates])),
+                                  "survivors_rms": float(np.mean([t["rms"][r][area] for r in mates]))})
             start = curve[0]["survivors_recognition"] if curve else None
             half = next((c["round"] - rnd for c in curve if start and c["survivors_recognition"] <= start / 2), None)
             out["deaths"].append({"robot": name, "round": rnd, "area": area, "own_recognition_at_death": own,
-                                  "curve": curve, "half_life_rounds": half})
+                                  "own_rms_at_death": own_rms, "curve": curve, "half_life_rounds": half})
         elif kind == "join":
             learned = {}
             for a in queries.areas:

@@ -430,7 +430,7 @@ def team_size_numbers(grid_curves, teammate_curves, study_table, rng) -> dict:
 
 
 def report_numbers(results, ds, grid, fine, showcase, blind, study, runs: Path | None = None, rng=None,
-                   timings=None, name="reproduce") -> dict:
+                   timings=None, name="reproduce", datasets: int = 1) -> dict:
     """Every number of the report, from the run results (and the run directories under
     ``runs``, for the noise carried by the blind robot's teammates; None skips them)."""
     rng = _rngs()[0] if rng is None else rng
@@ -450,8 +450,9 @@ def report_numbers(results, ds, grid, fine, showcase, blind, study, runs: Path |
         "gng": gng, "gng_varies": gng_varies,
         "gng_differs": {k: [gng[k], v] for k, v in PAPER_GNG.items() if not np.isclose(gng[k], v)},
         "teams": sorted(grid_curves), "periods": periods, "seeds": seeds, "rounds": grid[0].rounds,
+        "datasets": datasets, "learning_seeds": len({s.seed for s in grid}),
         "runs": len(grid), "memories": sum(len(s.team) for s in grid), "late_fraction": LATE_FRACTION}
-    numbers["intervals"] = {"level": LEVEL, "bounds": list(SHARE_BOUNDS), "seeds": seeds,
+    numbers["intervals"] = {"level": LEVEL, "bounds": list(SHARE_BOUNDS), "seeds": seeds, "datasets": datasets,
                             "small": 1 < seeds < SMALL_SAMPLE, "small_below": SMALL_SAMPLE,
                             "bootstrap": BOOTSTRAP}
 
@@ -485,7 +486,7 @@ def report_numbers(results, ds, grid, fine, showcase, blind, study, runs: Path |
         seed_sd = float("nan")
     period_sd = float(np.mean([share.mean(axis=0).std(ddof=1) for _, share in grid_curves.values()])) \
         if len(periods) > 1 else float("nan")
-    numbers["seed_variation"] = {"seeds": seeds, "seed_sd": seed_sd, "period_sd": period_sd}
+    numbers["seed_variation"] = {"seeds": seeds, "seed_sd": seed_sd, "period_sd": period_sd, "datasets": datasets}
 
     skip_runs = [s for s in study if s.frame_skip]
     study_gng, _ = _gng_of(results, study) if study else (gng, [])
@@ -536,6 +537,15 @@ def _interval_note(iv: dict) -> str:
     lo, hi = iv["bounds"]
     if n <= 1:
         return "One seed per configuration: no interval.\n"
+    if iv.get("datasets", 1) > 1:
+        return (f"In brackets: the {level:.0%} percentile-bootstrap interval of the mean over n = {n} samples "
+                f"(every learning seed on each of {iv['datasets']} training datasets recorded with different seeds, "
+                f"so the intervals include the world's variation between recordings; {iv['bootstrap']} resamples "
+                f"from a fixed seed), which stays within [{lo:g}, {hi:g}]. Below, 'over seeds' means over these "
+                f"samples.\n") if not iv["small"] else (
+                f"In brackets: the {level:.0%} t-interval of the mean over n = {n} samples (every learning seed on "
+                f"each of {iv['datasets']} training datasets), clipped to [{lo:g}, {hi:g}] where marked *. **The "
+                f"bands are wide because n is only {n}**. Below, 'over seeds' means over these samples.\n")
     if iv["small"]:
         return (f"In brackets: the {level:.0%} confidence interval of the mean over n = {n} seeds, a t-interval "
                 f"with {n - 1} degree{'s' if n > 2 else ''} of freedom, clipped to [{lo:g}, {hi:g}] where marked * "
@@ -579,6 +589,11 @@ def _setup_section(nb) -> list[str]:
     g = s["gng"]
     w, h = s["frame_shape"][1], s["frame_shape"][0]
     L = ["## Set-up\n"]
+    if s.get("datasets", 1) > 1:
+        L.append(f"- Training datasets: {s['datasets']}, `dataset/` (seed {s['dataset_seed']}) and "
+                 f"`dataset_d1/`... (seeds {s['dataset_seed'] + 1}-{s['dataset_seed'] + s['datasets'] - 1}): the grid "
+                 f"and the fine sweep run on each of them; the blind-robot runs, the study and the figures of single "
+                 f"runs use `dataset/` only.")
     L.append(f"- Dataset: `dataset/` (seed {s['dataset_seed']}), {s['dataset_frames']} frames per robot at "
              f"{s['fps']:.0f} fps, {len(s['areas'])} robots in {', '.join(s['areas'])}; {w}x{h} grey frames.")
     desc = (f"max {g['max_nodes']} nodes, insert every {g['insert_every']} inputs, eps_b {g['eps_b']:g}, "
@@ -598,11 +613,16 @@ def _setup_section(nb) -> list[str]:
         gng += f" (those of the first grid run: the runs differ in {', '.join(s['gng_varies'])})"
     L.append(gng + "; each memory starts from two random noise nodes.")
     per_seed = s["memories"] // max(1, s["seeds"])
+    on = f" on each of {s['datasets']} datasets" if s.get("datasets", 1) > 1 else ""
     L.append(f"- Grid: teams of {_and(s['teams'])} robots (robots 1..n), periods {', '.join(map(str, s['periods']))}, "
-             f"{s['seeds']} learning seed(s) each, {s['rounds']} rounds: {s['runs']} runs, {s['memories']} memories "
-             f"({per_seed} per seed; the paper: 24 runs, 84 memories, once).")
-    L.append("- A learning seed sets the start nodes and each robot's random choice of cluster; the dataset is the "
-             "same for all seeds.")
+             f"{s.get('learning_seeds', s['seeds'])} learning seed(s) each{on}, {s['rounds']} rounds: {s['runs']} "
+             f"runs, {s['memories']} memories ({per_seed} per sample; the paper: 24 runs, 84 memories, once).")
+    if s.get("datasets", 1) > 1:
+        L.append("- A learning seed sets the start nodes and each robot's random choice of cluster; a dataset's seed "
+                 "sets the world (speeds, light, wobble, parked cars). A sample is one learning seed on one dataset.")
+    else:
+        L.append("- A learning seed sets the start nodes and each robot's random choice of cluster; the dataset is "
+                 "the same for all seeds.")
     late = s["late_fraction"]
     L.append("- Share measures, each the mean over a team's sighted robots, computed from provenance at the last "
              f"round (the paper's snapshot) and, beside it, averaged over the last {late:.0%} of rounds:")
@@ -780,10 +800,12 @@ def _fits_section(nb) -> list[str]:
 
 def _seed_section(nb) -> list[str]:
     sv = nb["seed_variation"]
-    L = ["## 4. How much the results vary between seeds\n"]
+    several = sv.get("datasets", 1) > 1
+    L = ["## 4. How much the results vary between seeds" + (" and datasets" if several else "") + "\n"]
     if sv["seeds"] > 1:
         rel = order_of(sv["seed_sd"], sv["period_sd"])
-        L.append(f"Mean standard deviation of the team share % between {sv['seeds']} seeds, over the grid's "
+        what = f"{sv['seeds']} samples (seeds x datasets)" if several else f"{sv['seeds']} seeds"
+        L.append(f"Mean standard deviation of the team share % between {what}, over the grid's "
                  f"configurations: {_fmt(sv['seed_sd'])} percentage points; the differences between periods "
                  f"(standard deviation over periods of the seed-mean share %, averaged over team sizes): "
                  f"{_fmt(sv['period_sd'])} points. The spread between seeds is {rel} the differences between "
@@ -1049,7 +1071,7 @@ def _figure4_text(f4) -> str:
 def _differ_section(nb) -> list[str]:
     a, sv, g = nb["appearance"], nb["seed_variation"], nb["setup"]["gng"]
     snap, st = nb["snapshot"], nb["study"]
-    L = ["## 9. Where we differ from the paper, and why\n"]
+    L = ["## 10. Where we differ from the paper, and why\n"]
     L.append(f"- **Data.** The paper filmed five real places with a digital camera; here {len(nb['setup']['areas'])} "
              f"simulated areas are rendered by MuJoCo (procedural textures, no people, steady light). The paper "
              f"gives no figure for how often its nodes match their ground truth; here provenance and appearance "
@@ -1107,6 +1129,7 @@ def render_report(numbers: dict) -> str:
     L.append(f"Memory graphs of a team of {sc['team_size']} at period {sc['period']} (node images, edges, clusters; "
              f"frames coloured by dominant source): "
              + ", ".join(f"[robot {r}](memory_robot{r}.png)" for r in sc["robots"]) + ".\n")
+    L += nb.get("worth_markdown") or []  # section 9, rendered by team.experiments.worth from its numbers
     L += _differ_section(nb)
     L.append("## Time of each stage\n")
     L.append("| stage | seconds |")
@@ -1176,7 +1199,8 @@ def write_figures(out: Path, results, grid, fine, numbers, rng) -> dict:
     return fits
 
 
-def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, study, timings, name="reproduce"):
+def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, study, timings, name="reproduce",
+                 worth=None, worth_markdown=None, datasets: int = 1):
     """Figures, ``fits.json``, ``summary.json`` (the report's numbers) and ``report.md``.
 
     ``scale`` is not read: every setting the report quotes comes from the run specs and
@@ -1184,7 +1208,9 @@ def write_report(out: Path, ds, scale, results, grid, fine, showcase, blind, stu
     out = Path(out)
     rng_numbers, rng_figures = _rngs()
     numbers = report_numbers(results, ds, grid, fine, showcase, blind, study, runs=out / "runs", rng=rng_numbers,
-                             timings=timings, name=name)
+                             timings=timings, name=name, datasets=datasets)
+    numbers["worth"] = worth
+    numbers["worth_markdown"] = list(worth_markdown or [])
     fits = write_figures(out, results, grid, fine, numbers, rng_figures)
     # fits.json maps each curve set to its models, each with params and r2 (the contract);
     # the rankings and the method go to summary.json and the report.

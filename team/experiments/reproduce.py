@@ -1,11 +1,19 @@
 """The paper's section 4 from one command: ``reproduce``, and ``demo`` at a small scale.
 
-The dataset, the paper's grid (teams of 2-5, periods 5-55: 24 runs, 84 memories), the
+The datasets, the paper's grid (teams of 2-5, periods 5-55: 24 runs, 84 memories), the
 fine sweep (3 robots, periods 2-40), a blind-robot run, a study of what the trend
-depends on, the fits, the figures and ``report.md``.
+depends on, the fits, the figures and ``report.md``; and what sharing is worth: held-out
+queries with the no-sharing and central baselines, a robot's death, a late joiner, and
+the grid again on one-pass recordings (the paper's single walks).
 
-Seeds: one recorded dataset (its own seed) is replayed by K learning seeds 0..K-1; a
+Seeds: D training datasets (seeds ``dataset_seed`` + 0..D-1, the first in ``dataset/``,
+the others in ``dataset_d<k>/``) are each replayed by K learning seeds 0..K-1; a
 learning seed sets the memories' random start nodes and the robots' choice of cluster.
+Each training dataset has its held-out query dataset (``queries_d<k>/``, seed
+``QUERY_SEED_OFFSET`` + its seed: the same places seen anew) and its one-pass twin
+(``one_pass_d<k>/``: the same seed, the route driven once). The grid and the fine sweep
+run on every training dataset, so their intervals are over seeds and datasets; the
+blind-robot runs and the study run on the first dataset only.
 """
 
 from __future__ import annotations
@@ -19,10 +27,12 @@ from sim.config import ROBOT_AREAS, SimConfig
 from sim.dataset import DatasetError, open_dataset, record
 from team.experiments.report import write_report
 from team.experiments.sweep import RunSpec, SweepError, grid_specs, prepare_out, run_specs, team_of, write_tables
+from team.experiments.worth import render_worth, worth_numbers
 
 PAPER_TEAMS = (2, 3, 4, 5)
 PAPER_PERIODS = (5, 15, 25, 35, 45, 55)
 FINE_PERIODS = tuple(range(2, 41, 2))
+QUERY_SEED_OFFSET = 1000  # a query dataset's seed: this plus its training dataset's seed
 
 
 @dataclass(frozen=True)
@@ -38,40 +48,85 @@ class Scale:
     study_periods: tuple = (5, 25, 55)
     study_seeds: int = 3
     study_lengths: tuple = (2500, 5000, 10000)
+    datasets: int = 3                 # training datasets (each with its query dataset)
+    event_teams: tuple = (3, 5)       # a robot's death and a late joiner
+    event_periods: tuple = (5, 25, 55)
+    event_seeds: int = 3
+    one_pass: bool = True             # the grid again on one-pass recordings
+
+    @property
+    def query_frames(self) -> int:
+        """Frames of a query dataset: half a training recording, about one pass of the route."""
+        return max(1, self.frames // 2)
 
     def validate(self) -> None:
         if self.seeds <= 0:
             raise SweepError(f"--seeds must be a positive number of learning seeds, got {self.seeds}")
+        if self.datasets <= 0:
+            raise SweepError(f"--datasets must be a positive number of training datasets, got {self.datasets}")
         if self.frames <= 0:
             raise SweepError(f"the dataset needs a positive number of frames, got {self.frames}")
 
 
 DEMO_SCALE = Scale(frames=1200, seeds=2, teams=PAPER_TEAMS, periods=PAPER_PERIODS,
                    fine_periods=tuple(range(2, 41, 4)), study_teams=(3, 5), study_periods=(5, 25, 55), study_seeds=2,
-                   study_lengths=(1200, 4 * 1200))
+                   study_lengths=(1200, 4 * 1200), datasets=1, event_teams=(3,), event_periods=(5, 25, 55),
+                   event_seeds=2)
 
 
-def ensure_dataset(path: Path, frames: int, seed: int = 0, progress: bool = True):
-    """The experiment's dataset: reused when a valid one of that size is already there."""
+def ensure_dataset(path: Path, frames: int, seed: int = 0, progress: bool = True, laps: float | None = None):
+    """An experiment's dataset: reused when a valid one of that recording is already there."""
     path = Path(path)
+    config = SimConfig(seed=seed, frames=frames) if laps is None else SimConfig(seed=seed, frames=frames, laps=laps)
     try:
         ds = open_dataset(path)
-        if ds.frames == frames and ds.manifest["seed"] == seed and set(ds.robots) >= set(ROBOT_AREAS):
+        if ds.manifest["config"] == config.to_dict() and set(ds.robots) >= set(ROBOT_AREAS):
             for r in ds.robots:
                 ds.load(r)  # checksums
             return ds, 0.0
     except DatasetError:
         pass
     start = time.perf_counter()
-    record(SimConfig(seed=seed, frames=frames), path, force=True, progress=progress)
+    record(config, path, force=True, progress=progress)
     return open_dataset(path), time.perf_counter() - start
 
 
-def plan(scale: Scale) -> dict:
-    """Every run of a reproduction, by stage."""
+def dataset_dirs(scale: Scale) -> list[dict]:
+    """Per training dataset: its directory names and seed."""
+    out = []
+    for k in range(scale.datasets):
+        seed = scale.dataset_seed + k
+        out.append({"index": k, "seed": seed, "train": "dataset" if k == 0 else f"dataset_d{k}",
+                    "queries": f"queries_d{k}", "query_seed": QUERY_SEED_OFFSET + seed, "one_pass": f"one_pass_d{k}"})
+    return out
+
+
+def plan(scale: Scale, out: Path = Path(".")) -> dict:
+    """Every run of a reproduction, by stage; the grid, fine sweep, event and one-pass
+    runs of dataset k carry ``tags["dataset"] = k`` and run on that dataset."""
     rounds = scale.frames
-    grid = grid_specs(scale.teams, scale.periods, scale.seeds, rounds, prefix="grid")
-    fine = grid_specs((3,), scale.fine_periods, scale.seeds, rounds, prefix="fine")
+    grid, fine, deaths, joins, one_pass = [], [], [], [], []
+    for d in dataset_dirs(scale):
+        k, tag = d["index"], {"dataset": d["index"]}
+        queries = str(Path(out) / d["queries"])
+        infix = "" if k == 0 else f"_d{k}"
+        grid += grid_specs(scale.teams, scale.periods, scale.seeds, rounds, prefix=f"grid{infix}", queries=queries,
+                           central=True, tags=tag)
+        fine += grid_specs((3,), scale.fine_periods, scale.seeds, rounds, prefix=f"fine{infix}", tags=tag)
+        every = max(1, rounds // 20)
+        for n in scale.event_teams:
+            for p in scale.event_periods:
+                for s in range(scale.event_seeds):
+                    # Robot 1 dies half-way; in the join runs, robot n joins a quarter of the way in.
+                    deaths.append(RunSpec(f"death{infix}_n{n}_p{p}_s{s}", team_of(n), p, s, rounds,
+                                          events=((rounds // 2, 1, "kill"),), queries=queries, query_every=every,
+                                          tags={**tag, "event": "kill"}))
+                    joins.append(RunSpec(f"join{infix}_n{n}_p{p}_s{s}", team_of(n), p, s, rounds,
+                                         events=((rounds // 4, n, "join"),), queries=queries, query_every=every,
+                                         tags={**tag, "event": "join"}))
+        if scale.one_pass:
+            one_pass += grid_specs(scale.teams, scale.periods, scale.seeds, rounds, prefix=f"onepass_d{k}",
+                                   queries=queries, tags={**tag, "one_pass": True})
     showcase = [RunSpec("figures_n5_p15", team_of(5), 15, 0, rounds, figures=True, log_messages=True),
                 RunSpec("blind_n4_p15", team_of(4), 15, 0, rounds, blind=True, figures=True, log_messages=True)]
     blind_seeds = [RunSpec(f"blind_n4_p15_s{s}", team_of(4), 15, s, rounds, blind=True)
@@ -84,29 +139,56 @@ def plan(scale: Scale) -> dict:
                                loop=length > rounds, frame_skip=skip, tags={"length": length, "skip": skip})
             # The flows of foreign nodes are counted on seed 0 (counting doubles a run's cost).
             study += [replace(s, instrument=s.seed == 0) for s in specs]
-    return {"grid": grid, "fine": fine, "showcase": showcase, "blind_seeds": blind_seeds, "study": study}
+    return {"grid": grid, "fine": fine, "showcase": showcase, "blind_seeds": blind_seeds, "study": study,
+            "deaths": deaths, "joins": joins, "one_pass": one_pass}
 
 
 def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, name: str = "reproduce") -> Path:
     scale.validate()
-    runs = plan(scale)  # every argument is checked before any work
+    plan(scale)  # every argument is checked before any work
     out = prepare_out(Path(out), name)
-    timings = {}
-    ds, timings["dataset"] = ensure_dataset(out / "dataset", scale.frames, seed=scale.dataset_seed,
-                                           progress=progress)
-    stages = [("grid", runs["grid"]), ("fine sweep", runs["fine"]),
-              ("blind and figures", runs["showcase"] + runs["blind_seeds"]), ("study", runs["study"])]
+    runs = plan(scale, out)
+    timings = {"dataset": 0.0, "query datasets": 0.0, "one-pass datasets": 0.0}
+    training, one_pass = {}, {}
+    for d in dataset_dirs(scale):
+        k = d["index"]
+        training[k], t = ensure_dataset(out / d["train"], scale.frames, seed=d["seed"], progress=progress)
+        timings["dataset"] += t
+        _, t = ensure_dataset(out / d["queries"], scale.query_frames, seed=d["query_seed"], progress=progress)
+        timings["query datasets"] += t
+        if scale.one_pass:
+            one_pass[k], t = ensure_dataset(out / d["one_pass"], scale.frames, seed=d["seed"], laps=1.0,
+                                            progress=progress)
+            timings["one-pass datasets"] += t
+    ds = training[0]
+
+    def on_datasets(stage, specs, datasets):
+        done = {}
+        for k, dset in datasets.items():
+            desc = stage if len(datasets) == 1 else f"{stage} (dataset {k + 1} of {len(datasets)})"
+            done.update(run_specs(dset, out, [s for s in specs if s.tags.get("dataset", 0) == k], jobs=jobs,
+                                  progress=progress, desc=desc))
+        return done
+
+    stages = [("grid", runs["grid"], training), ("fine sweep", runs["fine"], training),
+              ("blind and figures", runs["showcase"] + runs["blind_seeds"], {0: ds}),
+              ("study", runs["study"], {0: ds}), ("death and join", runs["deaths"] + runs["joins"], training),
+              ("one-pass grid", runs["one_pass"], one_pass)]
     results = {}
-    for stage, specs in stages:
+    for stage, specs, datasets in stages:
+        if not specs:
+            continue
         start = time.perf_counter()
-        results.update(run_specs(ds, out, specs, jobs=jobs, progress=progress, desc=stage))
+        results.update(on_datasets(stage, specs, datasets))
         timings[stage] = time.perf_counter() - start
     write_tables(out, results, runs["grid"])
     write_tables(out, results, runs["fine"], prefix="fine_sweep_")
     start = time.perf_counter()
     showcase = runs["showcase"]
+    worth = worth_numbers(out, results, runs, training, dataset_dirs(scale))
     write_report(out, ds, scale, results, grid=runs["grid"], fine=runs["fine"], showcase=showcase,
-                 blind=[showcase[1]] + runs["blind_seeds"], study=runs["study"], timings=timings, name=name)
+                 blind=[showcase[1]] + runs["blind_seeds"], study=runs["study"], timings=timings, name=name,
+                 worth=worth, worth_markdown=render_worth(worth), datasets=len(training))
     timings["figures and report"] = time.perf_counter() - start
     write_json(out / "timings.json", {k: round(v, 2) for k, v in timings.items()}, sort_keys=False)
     return out

@@ -10,6 +10,10 @@ Outputs in the run directory (DESIGN.md, "File formats"):
   appearance labels of every node and their agreement with provenance; the team's
   means of the measures; the trace over the rounds; the config, the run options and
   the dataset's identity, so that ``robot-team rerun`` repeats the run from it;
+- with queries: ``no_sharing/robot<i>_memory.npz``, each robot's memory had it never
+  shared (the no-sharing baseline), and ``queries`` in result.json; with the central
+  baseline: ``central_memory.npz`` and ``central`` in result.json
+  (:mod:`team.experiments.baselines`);
 - figures (unless disabled): each robot's memory graph, a montage of its keyframes,
   node count and share % over the rounds.
 
@@ -30,10 +34,11 @@ from common.errors import SchemaError
 from common.files import StagedDirectory, check_output_dir, write_json, write_npz
 from memory import NOISE_SOURCE, draw_memory, load_memory_arrays
 from sim.config import ROBOT_AREAS
+from team.experiments.baselines import CENTRAL, CentralMemory, NoSharing
 from team.experiments.figures import keyframe_montage
 from team.experiments.observers import FLOW_KEYS, Bandwidth, ForeignFlows, MessageLog, ShareTrace
 from team.experiments.plots import plot_series
-from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, event_measures, measure
+from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, event_measures, measure, memory_measures
 from team.team import Team, TeamConfig, team_shares
 
 RESULT_FORMAT = "robot-team-result"
@@ -49,17 +54,22 @@ class RunOptions:
     instrument: bool = False     # count the flows of foreign nodes input by input
     log_messages: bool = False   # write every broadcast keyframe to messages.npz
     trace_every: int = 10        # rounds between samples of node count and share %
+    central: bool = False        # learn the central-memory baseline beside the team
 
     def to_dict(self) -> dict:
-        return {"figures": self.figures, "instrument": self.instrument, "log_messages": self.log_messages,
-                "trace_every": self.trace_every}
+        d = {"figures": self.figures, "instrument": self.instrument, "log_messages": self.log_messages,
+             "trace_every": self.trace_every}
+        if self.central:  # a run without the central memory keeps the options it always had
+            d["central"] = True
+        return d
 
     @classmethod
     def from_dict(cls, d, where: str = "run") -> "RunOptions":
-        if not isinstance(d, dict) or set(d) != set(cls().to_dict()):
-            raise SchemaError(f"{where} must hold exactly {', '.join(cls().to_dict())}, got {d!r}")
-        for key in ("figures", "instrument", "log_messages"):
-            if not isinstance(d[key], bool):
+        required = set(cls().to_dict())
+        if not isinstance(d, dict) or not required <= set(d) <= required | {"central"}:
+            raise SchemaError(f"{where} must hold {', '.join(sorted(required))} (and optionally central), got {d!r}")
+        for key in ("figures", "instrument", "log_messages", "central"):
+            if key in d and not isinstance(d[key], bool):
                 raise SchemaError(f"{where}.{key} must be true or false, got {d[key]!r}")
         if not isinstance(d["trace_every"], int) or isinstance(d["trace_every"], bool) or d["trace_every"] <= 0:
             raise SchemaError(f"{where}.trace_every must be a positive whole number, got {d['trace_every']!r}")
@@ -155,7 +165,9 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     log = MessageLog() if options.log_messages else None
     query_trace = (QueryTrace(queries, query_every, [r for r, _, _ in config.events]) if queries is not None
                    else None)
-    observers += [o for o in (flows, log, query_trace) if o is not None]
+    no_sharing = NoSharing(config) if queries is not None else None
+    central = CentralMemory(config) if options.central else None
+    observers += [o for o in (flows, log, query_trace, no_sharing, central) if o is not None]
     team = Team(config, observers=observers)
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
     reference = AppearanceReference(source.recorded())  # built once, used for every robot
@@ -185,9 +197,15 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
         "trace": trace.trace,
         **(extra or {}),
     }
+    if central is not None:
+        result["central"] = {"nodes": central.asker.memory.n_nodes_, "keyframes_received": central.received,
+                             "composition": _composition(central.asker)}
     if queries is not None:
-        result["queries"] = {**measure(team, queries, NodePlaces(source.recorded(), source.poses())),
-                             "every": query_every}
+        places = NodePlaces(source.recorded(), source.poses())
+        result["queries"] = {**measure(team, queries, places), "every": query_every,
+                             "no_sharing": memory_measures(no_sharing.askers(team), queries, places)}
+        if central is not None:
+            result["queries"]["central"] = memory_measures([central.asker], queries, places)["robots"][CENTRAL]
         result["query_trace"] = query_trace.trace
         if config.events:
             result["event_measures"] = event_measures(query_trace.trace, config.events, queries)
@@ -200,6 +218,12 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
             write_messages(tmp / "messages.npz", log.messages)
         for robot in team.robots:
             robot.memory.save(tmp / f"{robot.name}_memory.npz", own=robot.own)
+        if no_sharing is not None:
+            (tmp / "no_sharing").mkdir()
+            for asker in no_sharing.robots.values():
+                asker.memory.save(tmp / "no_sharing" / f"{asker.name}_memory.npz", own=asker.own)
+        if central is not None:
+            central.asker.memory.save(tmp / f"{CENTRAL}_memory.npz")
         if options.figures:
             write_figures(team, trace, result, tmp)
         write_json(tmp / "result.json", result)
@@ -215,6 +239,11 @@ def write_messages(path: Path, messages) -> None:
         "provenance": np.array([m.provenance for m in messages], dtype=np.float64).reshape(len(messages), -1),
         "sources": np.array(messages[0].sources if messages else [], dtype="U16"),
     })
+
+
+def _composition(asker) -> dict:
+    counts = np.bincount(asker.memory.dominant_source(), minlength=len(asker.sources))
+    return {s: int(c) for s, c in zip(asker.sources, counts)}
 
 
 def _pooled_agreement(robots) -> float | None:

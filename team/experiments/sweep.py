@@ -37,6 +37,7 @@ from common.errors import InputError
 from common.files import check_output_dir, write_csv, write_json
 from memory import GNGParams
 from sim.dataset import open_dataset
+from team.experiments.queries import QUERY_EVERY, QUERY_STRIDE, QuerySet
 from team.experiments.run import RESULT_FORMAT_VERSION, RunOptions, load_result, run_team
 from team.sources import DatasetSource
 from team.team import TeamConfig
@@ -64,6 +65,10 @@ class RunSpec:
     instrument: bool = False
     log_messages: bool = False
     events: tuple = ()          # (round, robot id, "kill" | "join")
+    queries: str | None = None  # a held-out query dataset: measure recognition on it
+    query_stride: int = QUERY_STRIDE
+    query_every: int = QUERY_EVERY
+    central: bool = False       # learn the central-memory baseline
     tags: dict = field(default_factory=dict)
 
     def config(self) -> TeamConfig:
@@ -71,12 +76,19 @@ class RunSpec:
                           rounds=self.rounds, gng=gng_params(self.frame_skip), events=tuple(self.events))
 
     def options(self) -> RunOptions:
-        return RunOptions(figures=self.figures, instrument=self.instrument, log_messages=self.log_messages)
+        return RunOptions(figures=self.figures, instrument=self.instrument, log_messages=self.log_messages,
+                          central=self.central)
 
     def to_dict(self) -> dict:
         d = {**asdict(self), "team": list(self.team), "events": [list(e) for e in self.events]}
+        # A run without events, queries or the central memory records the spec it always did.
         if not self.events:
-            d.pop("events")  # a run without events records the spec it always did
+            d.pop("events")
+        if self.queries is None:
+            for key in ("queries", "query_stride", "query_every"):
+                d.pop(key)
+        if not self.central:
+            d.pop("central")
         return d
 
 
@@ -96,13 +108,18 @@ def dataset_record(ds, loop: bool) -> dict:
             "manifest_sha256": ds.identity}
 
 
-def _identity(spec: RunSpec, dataset_sha: str) -> dict:
-    """Everything that changes a run's result: the spec but its name and tags, the dataset, the format."""
+def _identity(spec: RunSpec, dataset_sha: str, query_sha: str | None = None) -> dict:
+    """Everything that changes a run's result: the spec but its name and tags, the dataset
+    (and the query dataset) by checksum, the format."""
     d = spec.to_dict()
     d.pop("name")
     d.pop("tags")
+    d.pop("queries", None)  # the query dataset counts by its checksum, not its path
     d["gng"] = gng_params(spec.frame_skip).to_dict()
-    return {"spec": d, "dataset": dataset_sha, "format_version": RESULT_FORMAT_VERSION}
+    out = {"spec": d, "dataset": dataset_sha, "format_version": RESULT_FORMAT_VERSION}
+    if spec.queries is not None:
+        out["queries"] = query_sha
+    return out
 
 
 def _recorded_identity(result: dict) -> dict | None:
@@ -110,9 +127,13 @@ def _recorded_identity(result: dict) -> dict | None:
         spec = dict(result["spec"])
         spec.pop("name", None)
         spec.pop("tags", None)
+        queries = spec.pop("queries", None)
         spec["gng"] = result["config"]["gng"]
-        return {"spec": spec, "dataset": result["dataset"]["manifest_sha256"],
-                "format_version": result["format_version"]}
+        out = {"spec": spec, "dataset": result["dataset"]["manifest_sha256"],
+               "format_version": result["format_version"]}
+        if queries is not None:
+            out["queries"] = result["queries"]["manifest_sha256"]
+        return out
     except (KeyError, TypeError):
         return None
 
@@ -151,12 +172,27 @@ def _dataset(path: str):
     return _DATASETS[key]
 
 
+_QUERIES = {}  # per worker process: each query set is read once
+
+
+def _queries(spec: RunSpec, ds):
+    if spec.queries is None:
+        return None
+    qds = _dataset(spec.queries)
+    key = (str(qds.path), qds.identity, tuple(spec.team), spec.query_stride, ds.identity)
+    if key not in _QUERIES:
+        _QUERIES.clear()  # one query set at a time: they are large
+        _QUERIES[key] = QuerySet(qds, spec.team, spec.query_stride, training=ds)
+    return _QUERIES[key]
+
+
 def execute(dataset_path: str, spec: RunSpec, run_dir: str) -> dict:
     """Run one spec (in a worker process); returns its result."""
     ds = _dataset(dataset_path)
     source = DatasetSource(ds, spec.team, spec.rounds, loop=spec.loop)
     return run_team(spec.config(), source, Path(run_dir), options=spec.options(), progress=False, owned=True,
-                    extra={"spec": spec.to_dict(), "dataset": dataset_record(ds, spec.loop)})
+                    extra={"spec": spec.to_dict(), "dataset": dataset_record(ds, spec.loop)},
+                    queries=_queries(spec, ds), query_every=spec.query_every)
 
 
 # ------------------------------------------------------------------ the runner
@@ -208,10 +244,11 @@ def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: 
     if len(set(names)) != len(names):
         raise SweepError("two runs of the sweep have the same name: a setting is listed twice")
     sha = ds.identity
+    query_sha = {q: open_dataset(q).identity for q in {s.queries for s in specs} - {None}}
     results, todo = {}, []
     for spec in specs:
         done = load_result(out / "runs" / spec.name)
-        if done is not None and _recorded_identity(done) == _identity(spec, sha):
+        if done is not None and _recorded_identity(done) == _identity(spec, sha, query_sha.get(spec.queries)):
             results[spec.name] = done
         else:
             todo.append(spec)
@@ -333,10 +370,12 @@ def grid_specs(teams, periods, seeds, rounds, prefix="grid", **kw) -> list:
 
 
 def curves(results: dict, specs, key: str = "team_share_percent") -> dict:
-    """{team size: (periods [P], share [seeds, P])} from the runs of a grid."""
+    """{team size: (periods [P], share [samples, P])} from the runs of a grid; a sample is a
+    learning seed on one dataset (``tags["dataset"]``, 0 when untagged)."""
     table = {}
     for spec in specs:
-        table.setdefault(len(spec.team), {}).setdefault(spec.period, {})[spec.seed] = results[spec.name][key]
+        sample = (spec.tags.get("dataset", 0), spec.seed)
+        table.setdefault(len(spec.team), {}).setdefault(spec.period, {})[sample] = results[spec.name][key]
     out = {}
     for n, by_period in sorted(table.items()):
         periods = sorted(by_period)
