@@ -82,11 +82,28 @@ def test_reproduce_writes_figures_fits_and_report(small_dataset, tmp_path):
     prepare_out(tmp_path, "reproduce")
     shutil.copytree(small_dataset.path, tmp_path / "dataset")  # reused, not re-recorded
     scale = Scale(frames=200, dataset_seed=3, seeds=2, teams=(2, 3), periods=(5, 10, 15, 20, 25), fine_periods=(2, 4, 6, 8, 10, 12),
-                  study_teams=(3,), study_periods=(5, 25), study_seeds=2, study_lengths=(200, 400))
+                  study_teams=(3,), study_periods=(5, 25), study_seeds=2, study_lengths=(200, 400), datasets=2,
+                  event_teams=(3,), event_periods=(5, 25), event_seeds=2, one_pass=False)
     reproduce(tmp_path, scale, jobs=2, progress=False)
     for name in ("figure5.png", "figure5_late.png", "fine_sweep.png", "figure4_sharing.png", "memory_robot3.png",
-                 "memory_blind_robot.png", "report.md", "results.csv", "fine_sweep_results.csv", "timings.json"):
+                 "memory_blind_robot.png", "report.md", "results.csv", "fine_sweep_results.csv", "timings.json",
+                 "worth_vs_period.png", "recognition_matrix.png", "retention.png"):
         assert (tmp_path / name).stat().st_size > 0, name
+    # The grid ran on both training datasets, each measured on its own held-out query dataset.
+    from team.experiments.worth import run_measures
+    worth = json.loads((tmp_path / "summary.json").read_text())["worth"]
+    assert worth["datasets"] == 2 and worth["seeds"] == 2
+    for d, seed in ((0, 3), (1, 4)):
+        infix = "" if d == 0 else f"_d{d}"
+        for s in (0, 1):
+            r = json.loads((tmp_path / "runs" / f"grid{infix}_n3_p5_s{s}" / "result.json").read_text())
+            assert r["dataset"]["seed"] == seed and r["queries"]["dataset"].endswith(f"queries_d{d}")
+    values = [run_measures(json.loads((tmp_path / "runs" / name / "result.json").read_text()))["unseen"]
+              for name in ("grid_n3_p10_s0", "grid_n3_p10_s1", "grid_d1_n3_p10_s0", "grid_d1_n3_p10_s1")]
+    cell = worth["curves"]["unseen"]["3"]["cells"][1]
+    assert cell["n"] == 4 and cell["mean"] == pytest.approx(np.mean(values), abs=1e-9)
+    deaths = {(r["team_size"], r["period"]): r for r in worth["deaths"]}
+    assert set(deaths) == {(3, 5), (3, 25)} and deaths[(3, 5)]["samples"] == 4 and deaths[(3, 5)]["round"] == 100
     fits = json.loads((tmp_path / "fits.json").read_text())
     assert set(fits) == {"fine_sweep", "team_2", "team_3"}
     for curve_set, models in fits.items():
@@ -105,7 +122,8 @@ def test_reproduce_writes_figures_fits_and_report(small_dataset, tmp_path):
     rankings = json.loads((tmp_path / "summary.json").read_text())["fit_rankings"]
     assert sorted(rankings["fine_sweep"]) == sorted(["poly3", "log", "power", "exp", "linear"])
     report = (tmp_path / "report.md").read_text()
-    for words in ("Spearman", "bootstrap", "log R^2", "blind robot", "Where we differ", "replay the recorded patrol"):
-        assert words in report
+    for words in ("Spearman", "bootstrap", "log R^2", "blind robot", "Where we differ", "replay the recorded patrol",
+                  "What sharing is worth", "n = 4 samples", "A robot's death", "A late joiner", "Bandwidth"):
+        assert words in report, words
     timings = json.loads((tmp_path / "timings.json").read_text())
     assert set(timings) >= {"dataset", "grid", "fine sweep", "study"} and timings["dataset"] == 0.0

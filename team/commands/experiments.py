@@ -8,10 +8,12 @@ import time
 from pathlib import Path
 
 from sim.dataset import open_dataset
-from team.commands.learn import add_event_options, events_of
+from team.commands.learn import add_event_options, add_query_options, events_of
 from team.commands.options import add_quiet, int_list, positive
 from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce
-from team.experiments.sweep import check_dataset_fits, curves, grid_specs, prepare_out, run_specs, write_tables
+from team.experiments.queries import QuerySet
+from team.experiments.sweep import (check_dataset_fits, curves, grid_specs, prepare_out, run_specs, team_of,
+                                    write_tables)
 
 DEFAULT_JOBS = os.cpu_count() or 1
 
@@ -19,8 +21,15 @@ DEFAULT_JOBS = os.cpu_count() or 1
 def cmd_sweep(args) -> int:
     ds = open_dataset(args.dataset)
     rounds = args.rounds or ds.frames
+    queries = None
+    if args.queries:
+        qds = open_dataset(args.queries)
+        for n in args.teams:
+            QuerySet(qds, team_of(n), args.query_stride, training=ds)  # held out, with every robot: checked now
+        queries = str(qds.path)
     specs = grid_specs(args.teams, args.periods, args.seeds, rounds, prefix="sweep", loop=args.loop,
-                       frame_skip=args.frame_skip, events=events_of(args))
+                       frame_skip=args.frame_skip, events=events_of(args), queries=queries,
+                       query_stride=args.query_stride, query_every=args.query_every, central=args.central)
     for spec in specs:
         spec.config().validate()  # every event names a robot of every team, within the run
     check_dataset_fits(ds, rounds, args.loop, args.teams)
@@ -38,7 +47,8 @@ def cmd_sweep(args) -> int:
 
 def cmd_reproduce(args) -> int:
     start = time.perf_counter()
-    out = reproduce(Path(args.out), Scale(seeds=args.seeds), jobs=args.jobs, progress=not args.quiet)
+    out = reproduce(Path(args.out), Scale(seeds=args.seeds, datasets=args.datasets), jobs=args.jobs,
+                    progress=not args.quiet)
     timings = json.loads((out / "timings.json").read_text())
     print(f"reproduced in {time.perf_counter() - start:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in timings.items())})")
     print(f"report: {out / 'report.md'}; Figure 5: {out / 'figure5.png'}; fits: {out / 'fits.json'}")
@@ -68,13 +78,18 @@ def add_commands(sub) -> None:
     p.add_argument("--loop", action="store_true", help="replay the patrol for runs longer than the dataset")
     p.add_argument("--frame-skip", action="store_true", help="the paper's optional frame skipping")
     add_event_options(p)
+    add_query_options(p)
+    p.add_argument("--central", action="store_true",
+                   help="also learn a central memory fed every broadcast keyframe (the paper's alternative)")
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
     add_quiet(p)
-    p.set_defaults(func=cmd_sweep, paths=("dataset", "out"))
+    p.set_defaults(func=cmd_sweep, paths=("dataset", "out", "queries"))
 
     p = sub.add_parser("reproduce", help="the paper's section 4: dataset, grid, fine sweep, fits, figures, report")
     p.add_argument("--out", required=True)
     p.add_argument("--seeds", type=positive("--seeds"), default=5, help="learning seeds per configuration (default 5)")
+    p.add_argument("--datasets", type=positive("--datasets"), default=3,
+                   help="training datasets recorded with different seeds, each with a query dataset (default 3)")
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
     add_quiet(p)
     p.set_defaults(func=cmd_reproduce, paths=("out",))

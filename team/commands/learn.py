@@ -174,6 +174,16 @@ def add_event_options(p):
                    help="robots that join at a round, starting from two noise nodes")
 
 
+def add_query_options(p):
+    p.add_argument("--queries", default=None, metavar="QUERY_DATASET",
+                   help="measure recognition on held-out frames of a dataset recorded with another seed "
+                        "(beside the same robots without sharing)")
+    p.add_argument("--query-stride", type=positive("--query-stride"), default=QUERY_STRIDE,
+                   help=f"use every K-th frame of the query dataset (default {QUERY_STRIDE})")
+    p.add_argument("--query-every", type=positive("--query-every"), default=QUERY_EVERY,
+                   help=f"rounds between samples of recognition (default {QUERY_EVERY})")
+
+
 def _output_options(p):
     add_quiet(p)
     p.add_argument("--out", required=True, help="run directory to write")
@@ -186,12 +196,7 @@ def add_commands(sub) -> None:
     _team_options(p)
     p.add_argument("--rounds", type=positive("--rounds"), default=None, help="rounds to run (default: the dataset's frames)")
     p.add_argument("--loop", action="store_true", help="replay the recorded patrol again for runs longer than it")
-    p.add_argument("--queries", default=None, metavar="QUERY_DATASET",
-                   help="measure recognition on held-out frames of a dataset recorded with another seed")
-    p.add_argument("--query-stride", type=positive("--query-stride"), default=QUERY_STRIDE,
-                   help=f"use every K-th frame of the query dataset (default {QUERY_STRIDE})")
-    p.add_argument("--query-every", type=positive("--query-every"), default=QUERY_EVERY,
-                   help=f"rounds between samples of recognition (default {QUERY_EVERY})")
+    add_query_options(p)
     p.set_defaults(func=cmd_learn, paths=("dataset", "out", "queries"))
 
     p = sub.add_parser("live", help="learn from the running simulation")

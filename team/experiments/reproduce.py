@@ -148,12 +148,12 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
     plan(scale)  # every argument is checked before any work
     out = prepare_out(Path(out), name)
     runs = plan(scale, out)
-    timings = {"dataset": 0.0, "query datasets": 0.0, "one-pass datasets": 0.0}
+    timings = {"dataset": 0.0, "more training datasets": 0.0, "query datasets": 0.0, "one-pass datasets": 0.0}
     training, one_pass = {}, {}
     for d in dataset_dirs(scale):
         k = d["index"]
         training[k], t = ensure_dataset(out / d["train"], scale.frames, seed=d["seed"], progress=progress)
-        timings["dataset"] += t
+        timings["dataset" if k == 0 else "more training datasets"] += t
         _, t = ensure_dataset(out / d["queries"], scale.query_frames, seed=d["query_seed"], progress=progress)
         timings["query datasets"] += t
         if scale.one_pass:
