@@ -4,16 +4,23 @@ Every check raises :class:`common.errors.SchemaError` with one line naming the d
 key (``config.camera.width``) and what it must be. :func:`dataclass_from_dict` reads a
 frozen config dataclass from its ``to_dict()``: every field present, none unknown, each
 of its declared type (``int``, ``float``, ``bool``, ``str``, ``tuple[int, ...]``,
-``tuple[float, float]`` or a nested config dataclass).
+``tuple[float, float]`` or a nested config dataclass). A field marked ``OPTIONAL`` in its
+metadata (``field(default=None, metadata=OPTIONAL)``, of type ``X | None``) may be absent,
+and then takes its default: a ``to_dict()`` leaves it out while it is unset, so documents
+written before the field existed read unchanged; when present it must be an ``X`` (never
+``null``).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import types
 import typing
 
 from common.errors import SchemaError
+
+OPTIONAL = {"optional": True}  # dataclass field metadata: the key may be absent (see the module)
 
 
 def describe(value) -> str:
@@ -91,6 +98,12 @@ def _read(tp, value, where: str):
     """``value`` (from JSON) as the Python value of annotation ``tp``."""
     if dataclasses.is_dataclass(tp):
         return dataclass_from_dict(tp, value, where)
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        # ``X | None`` (an OPTIONAL field): absent means None; when present, an X.
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) != 1:
+            raise TypeError(f"{where}: no reader for fields of type {tp!r}")  # a programming error
+        return _read(args[0], value, where)
     if tp is bool:
         if not isinstance(value, bool):
             raise SchemaError(f"{where} must be true or false, got {describe(value)}")
@@ -114,7 +127,9 @@ def _read(tp, value, where: str):
 def dataclass_from_dict(cls, d, where: str):
     """An instance of dataclass ``cls`` from its JSON object ``d``, strictly (see the module)."""
     d = require_object(d, where)
-    fields = [f.name for f in dataclasses.fields(cls)]
-    require_keys(d, where, fields)
+    fields = dataclasses.fields(cls)
+    required = [f.name for f in fields if not f.metadata.get("optional")]
+    optional = [f.name for f in fields if f.metadata.get("optional")]
+    require_keys(d, where, required, optional)
     hints = typing.get_type_hints(cls)
-    return cls(**{name: _read(hints[name], d[name], _key(where, name)) for name in fields})
+    return cls(**{f.name: _read(hints[f.name], d[f.name], _key(where, f.name)) for f in fields if f.name in d})
