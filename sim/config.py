@@ -2,7 +2,8 @@
 
 A dataset's manifest holds ``SimConfig.to_dict()``; ``SimConfig.from_dict`` rebuilds the
 exact run from it (strictly: every key present, none unknown, each of its type), which is
-how ``robot-team verify`` regenerates a dataset.
+how ``robot-team verify`` regenerates a dataset. The one optional key is ``laps``: it is
+written only when set, so a config without it gives the manifest it always gave.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from common.errors import InputError
 from common.frames import FRAME_SHAPE
 from sim.areas import AREA_SPECS, ROBOT_IDS, robots_text
-from sim.schema import dataclass_from_dict, is_int, is_number
+from sim.schema import OPTIONAL, dataclass_from_dict, is_int, is_number
 
 # Robot id -> the name of the area it patrols, derived from sim.areas.AREA_SPECS.
 ROBOT_AREAS = {spec.robot: spec.name for spec in AREA_SPECS}
@@ -103,6 +104,17 @@ class PatrolConfig:
 
 @dataclass(frozen=True)
 class SimConfig:
+    """One recording of the patrol.
+
+    ``laps`` (``robot-team dataset --laps L``), when set, makes each robot drive ``L``
+    laps of its route over the recording's ``frames / fps`` seconds: its nominal speed is
+    ``L * route length / duration`` (instead of ``patrol.speed``), still times its jitter
+    and wobble, and it keeps to that schedule (``sim.patrol.PurePursuit``), catching up
+    pauses and turns: every robot ends within a few per cent of ``L``. Unset (None),
+    the robots drive at ``patrol.speed`` exactly as before, and the key is not written.
+    Whether a robot can drive that fast is checked against its routes by
+    ``sim.simulation.lap_speeds``; here only that ``laps`` is a positive number."""
+
     seed: int = 0
     robots: tuple[int, ...] = ROBOT_IDS
     frames: int = 2500
@@ -111,6 +123,7 @@ class SimConfig:
     light_jitter: float = 0.12    # light intensity drawn in (1 +- jitter) per run
     camera: CameraConfig = field(default_factory=CameraConfig)
     patrol: PatrolConfig = field(default_factory=PatrolConfig)
+    laps: float | None = field(default=None, metadata=OPTIONAL)  # laps of each route per recording
 
     def validate(self) -> None:
         if not is_int(self.seed) or self.seed < 0:
@@ -130,6 +143,9 @@ class SimConfig:
             twice = next(r for r in self.robots if list(self.robots).count(r) > 1)
             raise ConfigError(f"robot {twice} is listed twice in --robots {','.join(map(str, self.robots))}: "
                               f"list each robot once", key="robots")
+        if self.laps is not None and (not is_number(self.laps) or not math.isfinite(self.laps) or self.laps <= 0):
+            raise ConfigError(f"--laps must be a positive number of laps of each route over the recording "
+                              f"(e.g. --laps 1), got {self.laps!r}", key="laps")
         if not is_number(self.light_jitter) or not 0.0 <= self.light_jitter < 1.0:
             raise ConfigError(f"light_jitter must be from 0 to below 1, got {self.light_jitter!r}", key="light_jitter")
         self.camera.validate()
@@ -160,16 +176,27 @@ class SimConfig:
         """The simulation's stream: child 0 of the run seed (the team's learning is child 1)."""
         return np.random.SeedSequence(self.seed).spawn(2)[0]
 
+    @property
+    def duration(self) -> float:
+        """Seconds of simulated time the recording covers (``frames / fps``)."""
+        return self.frames / self.fps
+
     def to_dict(self) -> dict:
+        """The JSON of a manifest's ``config``; ``laps`` only when it is set."""
         d = dataclasses.asdict(self)
         d["robots"] = list(self.robots)
         d["patrol"]["pause_range"] = list(self.patrol.pause_range)
+        if self.laps is None:
+            del d["laps"]
+        else:
+            d["laps"] = float(self.laps)
         return d
 
     @classmethod
     def from_dict(cls, d, where: str = "config") -> "SimConfig":
-        """The config of a manifest, strictly: every key present, none unknown, each of its
-        type; a :class:`common.errors.SchemaError` names the dotted key (``config.camera.widht``).
+        """The config of a manifest, strictly: every key present (``laps`` may be absent: the
+        patrol at ``patrol.speed``), none unknown, each of its type; a
+        :class:`common.errors.SchemaError` names the dotted key (``config.camera.widht``).
         Ranges are :meth:`validate`'s."""
         return dataclass_from_dict(cls, d, where)
 

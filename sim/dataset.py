@@ -2,9 +2,10 @@
 
 Layout of a dataset directory (DESIGN.md, "File formats"):
 
-- ``manifest.json``: format version, seed, full config, per robot its area, file and the
-  sha256 of the file and of its frames, versions of mujoco/numpy/opencv, GL backend and
-  renderer string;
+- ``manifest.json``: format version, seed, full config (its ``laps`` only when the patrol
+  was put on a schedule of laps, so a dataset without it has the manifest it always had),
+  per robot its area, file and the sha256 of the file and of its frames, versions of
+  mujoco/numpy/opencv, GL backend and renderer string;
 - ``robot<i>.npz``: ``frames`` uint8 [N, *PREPROCESSED_SHAPE], ``poses`` float64 [N, 3]
   (x, y, yaw), ``t`` float64 [N]; written with fixed zip timestamps so equal data gives
   equal bytes;
@@ -396,8 +397,13 @@ def record(config: SimConfig, out: Path, jobs: int | None = None, force: bool = 
 
     ``force`` replaces an earlier dataset at ``out`` (only a dataset: never ``.``, a parent
     of it, ``/``, home, or a directory holding anything else). Sizes are checked against
-    memory and disk before any work."""
+    memory and disk before any work, and ``config.laps`` against what the robots can drive
+    (:func:`sim.simulation.lap_speeds`)."""
     config.validate()
+    if config.laps is not None:
+        from sim.simulation import lap_speeds
+
+        lap_speeds(config)  # a schedule beyond the wheels: one line naming --laps, before any work
     jobs = _resolve_jobs(jobs, len(config.robots))
     state = check_out(out, force)
     out = Path(out)

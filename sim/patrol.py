@@ -3,6 +3,14 @@
 The seed (through ``rng``) sets the robot's nominal speed, a slow speed wobble, pauses at
 waypoints and a small turn-rate disturbance, so that two runs of one route differ the
 way two patrols of a real robot do, while the same seed repeats them exactly.
+
+On a schedule (``SimConfig.laps``: so many laps in the recording), the nominal speed is
+the schedule's instead of ``PatrolConfig.speed`` (still times the robot's jitter and
+wobble), and the robot keeps to it: its speed is scaled by how far it is behind or ahead
+of where the schedule puts it (``PACE_HORIZON``), so pauses, turns and heading noise,
+which slow a robot by about 10% at 0.5 m/s and up to a quarter at 0.1 m/s (measured on
+these routes), are caught up rather than estimated; the jitter then only sets how far
+(under a metre) the robot runs behind or ahead of its schedule.
 """
 
 from __future__ import annotations
@@ -12,6 +20,27 @@ import math
 import numpy as np
 
 from sim.config import PatrolConfig
+
+
+# On a schedule: a robot PACE_HORIZON metres behind where the schedule puts it drives at
+# twice its nominal speed, one that far ahead at half (the factor is held within PACE_RANGE).
+PACE_HORIZON = 1.0
+PACE_RANGE = (0.5, 2.0)
+# Of the wheels' top rim speed, a patrol on a schedule asks for at most STEER_ROOM (the rest
+# is the outer wheel's when steering), and a schedule may need at most SCHEDULE_HEADROOM of
+# that on average (the rest catches up pauses, turns on the spot and heading noise).
+STEER_ROOM = 0.85
+SCHEDULE_HEADROOM = 0.7
+
+
+def top_speed(wheel_radius: float, max_wheel_speed: float) -> float:
+    """The fastest forward speed (m/s) a patrol on a schedule commands."""
+    return STEER_ROOM * wheel_radius * max_wheel_speed
+
+
+def max_schedule_speed(wheel_radius: float, max_wheel_speed: float) -> float:
+    """The fastest mean speed along its route (m/s) a schedule may ask of a robot."""
+    return SCHEDULE_HEADROOM * top_speed(wheel_radius, max_wheel_speed)
 
 
 def _wrap(angle: float) -> float:
@@ -47,6 +76,20 @@ class Route:
         d = np.sum((self.point_at(candidates) - p) ** 2, axis=1)
         return float(candidates[int(np.argmin(d))])
 
+    def progress(self, points, s0: float = 0.0) -> np.ndarray:
+        """Unwrapped arc length (laps counted) of each of a sequence of ``points`` (n, 2),
+        e.g. a recorded trajectory, from ``s0`` at the first: each point is projected near
+        the previous one (:meth:`project`), as the controller tracks its own progress."""
+        pts = np.asarray(points, dtype=np.float64)[:, :2]
+        out = np.empty(len(pts))
+        s = s0
+        steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        window = max(2.0, 3.0 * float(steps.max())) if len(steps) else 2.0
+        for k, p in enumerate(pts):
+            s = self.project(p, s, window)
+            out[k] = s
+        return out
+
     def distance(self, p: np.ndarray) -> float:
         """Distance of ``p`` from the nearest point of the whole route."""
         a = self.points
@@ -56,16 +99,25 @@ class Route:
 
 
 class PurePursuit:
-    """Pure pursuit on a closed route for a differential-drive robot."""
+    """Pure pursuit on a closed route for a differential-drive robot.
+
+    ``schedule`` (m/s along the route, None for none) puts the robot on a schedule: its
+    nominal speed is ``schedule`` times its jitter, in place of ``config.speed``, and it
+    keeps to ``s = schedule * t`` (see the module), never commanding more than
+    ``max_speed`` forward. Without one it drives exactly as it always did."""
 
     def __init__(self, route: np.ndarray, config: PatrolConfig, rng: np.random.Generator,
-                 wheel_radius: float, track: float):
+                 wheel_radius: float, track: float, schedule: float | None = None,
+                 max_speed: float | None = None):
         self.route = Route(route)
         self.cfg = config
         self.rng = rng
         self.wheel_radius = wheel_radius
         self.track = track
-        self.nominal_speed = config.speed * (1.0 + rng.uniform(-config.speed_jitter, config.speed_jitter))
+        self.schedule = schedule
+        self.max_speed = math.inf if max_speed is None else max_speed
+        base = config.speed if schedule is None else schedule
+        self.nominal_speed = base * (1.0 + rng.uniform(-config.speed_jitter, config.speed_jitter))
         self.s = 0.0                # progress along the route, unwrapped (counts laps)
         self.wobble = 0.0           # OU speed factor
         self.turn_noise = 0.0       # OU turn-rate disturbance, rad/s
@@ -96,6 +148,10 @@ class PurePursuit:
         target = self.route.point_at(self.s + cfg.lookahead)
         alpha = _wrap(math.atan2(target[1] - y, target[0] - x) - yaw)
         speed = self.nominal_speed * max(0.3, 1.0 + self.wobble)
+        if self.schedule is not None:
+            lo, hi = PACE_RANGE
+            pace = min(hi, max(lo, 1.0 + (self.schedule * t - self.s) / PACE_HORIZON))
+            speed = min(speed * pace, self.max_speed)
         if abs(alpha) > 1.0:
             v, omega = 0.0, math.copysign(1.2, alpha)  # turn on the spot towards the route
         else:

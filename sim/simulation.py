@@ -5,6 +5,10 @@ robot: its id, area, time, pose (x, y, yaw) and the camera's RGB image. Everythi
 comes from ``config.seed`` through ``numpy.random.SeedSequence``: child 0 of the run seed
 for the simulation; within it, stream 0 for the campus (parked cars, light) and stream
 ``robot_id`` for that robot's patrol, so adding a robot never changes another's patrol.
+
+With ``config.laps`` each robot's patrol is put on a schedule of that many laps of its route
+in the recording (:func:`lap_speeds`); :func:`laps_driven` measures the laps a recorded
+trajectory covers.
 """
 
 from __future__ import annotations
@@ -16,9 +20,9 @@ import cv2
 import numpy as np
 
 from sim.areas import ROBOT_IDS, area_of_robot
-from sim.config import PREPROCESSED_SHAPE, SimConfig
+from sim.config import PREPROCESSED_SHAPE, ConfigError, SimConfig
 from sim.gl import renderer_string, setup_gl
-from sim.patrol import PurePursuit
+from sim.patrol import PurePursuit, Route, max_schedule_speed, top_speed
 
 
 @dataclass
@@ -52,12 +56,60 @@ def simulation_streams(config: SimConfig) -> dict:
     return streams
 
 
+def _floor_digits(x: float, digits: int = 3) -> float:
+    """``x`` rounded down to ``digits`` significant digits (a limit that is itself allowed)."""
+    if x <= 0:
+        return 0.0
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(x)))
+    return math.floor(x * scale) / scale
+
+
+def lap_speeds(config: SimConfig) -> dict | None:
+    """Per robot id (all five drive), the schedule speed in m/s along its route that drives
+    ``config.laps`` laps of it in ``config.duration`` seconds; None when ``laps`` is unset.
+
+    Raises :class:`sim.config.ConfigError` (one line naming ``--laps`` and the largest value
+    this frame count and fps allow) when a route would need a mean speed beyond
+    :func:`sim.patrol.max_schedule_speed` of the robots' wheels. Selects the GL backend
+    (``config.camera.gl``) first, since the routes' module loads mujoco."""
+    if config.laps is None:
+        return None
+    setup_gl(config.camera.gl)
+    from sim.world import Robot, patrol_route
+
+    limit = max_schedule_speed(Robot.wheel_radius, Robot.max_wheel_speed)
+    lengths = {rid: Route(patrol_route(rid)).length for rid in ROBOT_IDS}
+    speeds = {rid: config.laps * length / config.duration for rid, length in lengths.items()}
+    worst = max(speeds, key=speeds.get)
+    if speeds[worst] > limit:
+        most = _floor_digits(limit * config.duration / lengths[worst])
+        rim = Robot.wheel_radius * Robot.max_wheel_speed
+        raise ConfigError(f"--laps {config.laps:g} is too fast for {config.frames} frames at {config.fps:g} fps "
+                          f"({config.duration:g} s): robot {worst}'s {lengths[worst]:.1f} m route "
+                          f"({area_of_robot(worst).name}) would need {speeds[worst]:.3g} m/s on average, and a "
+                          f"robot keeps up at most {limit:.2f} m/s (wheels {rim:.1f} m/s at the rim, less room "
+                          f"to steer and catch up): give --laps {most:g} or less, or more --frames", key="laps")
+    return speeds
+
+
+def laps_driven(robot_id: int, poses: np.ndarray) -> float:
+    """Laps of its route that robot ``robot_id``'s recorded ``poses`` (n, 3) cover from the
+    first to the last, measured as the patrol measures its own progress (unwrapped arc
+    length, :meth:`sim.patrol.Route.progress`). Imports the routes' module (mujoco)."""
+    from sim.world import patrol_route
+
+    route = Route(patrol_route(robot_id))
+    s = route.progress(np.asarray(poses)[:, :2], s0=route.project(np.asarray(poses)[0, :2], 0.0, 2.0))
+    return float((s[-1] - s[0]) / route.length)
+
+
 class CampusSim:
     """Headless campus simulation.
 
     render: robot ids whose cameras are rendered (default: all of ``config.robots``; an
     empty tuple runs physics only, for route checks). Rendering of other robots is skipped
     but their physics runs, so splitting the cameras over processes changes no frame.
+    With ``config.laps`` every patrol keeps to its schedule (:func:`lap_speeds`).
     """
 
     def __init__(self, config: SimConfig, render=None):
@@ -81,6 +133,7 @@ class CampusSim:
         self._chassis = {}
         self._act = {}
         self.controllers = {}
+        speeds = lap_speeds(config)  # None: the patrols' own speed, no schedule
         for rid in self.driven_ids:
             # The free joint sits on the attachment frame, the chassis' root body.
             chassis = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"robot{rid}/chassis")
@@ -91,8 +144,10 @@ class CampusSim:
                 mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"robot{rid}/left"),
                 mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"robot{rid}/right"),
             )
-            self.controllers[rid] = PurePursuit(self.campus.route(rid), config.patrol, streams[rid],
-                                                Robot.wheel_radius, Robot.track)
+            self.controllers[rid] = PurePursuit(
+                self.campus.route(rid), config.patrol, streams[rid], Robot.wheel_radius, Robot.track,
+                schedule=None if speeds is None else speeds[rid],
+                max_speed=None if speeds is None else top_speed(Robot.wheel_radius, Robot.max_wheel_speed))
         mujoco.mj_forward(self.model, self.data)
         self.renderer = None
         self.renderer_name = None
@@ -122,6 +177,11 @@ class CampusSim:
         w, qx, qy, qz = self.data.qpos[a + 3:a + 7]
         yaw = math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
         return np.array([x, y, yaw], dtype=np.float64)
+
+    def laps(self, rid: int) -> float:
+        """Laps of its route robot ``rid`` has driven so far (its patrol's own progress)."""
+        ctrl = self.controllers[rid]
+        return ctrl.s / ctrl.route.length
 
     def physics_ok(self) -> bool:
         return bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))

@@ -87,6 +87,7 @@ class Robot:
 
     wheel_radius = 0.08
     track = 0.34          # distance between the wheels, m
+    max_wheel_speed = 15  # rad/s, the velocity actuators' ctrlrange: 1.2 m/s at the rim
     chassis_half = (0.2, 0.13, 0.05)
 
     def __init__(self, robot_id: int, camera: CameraConfig):
@@ -113,7 +114,8 @@ class Robot:
             joint = wheel.add("joint", name=side, type="hinge", axis=[0, 1, 0], damping=0.01)
             wheel.add("geom", name=f"{side}_tyre", type="cylinder", size=[r, 0.02], zaxis=[0, 1, 0],
                       mass=0.3, friction=[1.2, 0.01, 0.001], rgba=[0.05, 0.05, 0.05, 1])
-            m.actuator.add("velocity", name=side, joint=joint, kv=8.0, ctrlrange=[-15, 15])
+            m.actuator.add("velocity", name=side, joint=joint, kv=8.0,
+                           ctrlrange=[-self.max_wheel_speed, self.max_wheel_speed])
 
 
 # --------------------------------------------------------------------------- areas
@@ -383,6 +385,13 @@ def area_class(name: str) -> type:
     except KeyError:
         raise KeyError(f"no Area class is named {name!r} (an AreaSpec without its class?): "
                        f"classes are {', '.join(AREA_CLASSES)}") from None
+
+
+def patrol_route(robot_id: int) -> np.ndarray:
+    """Robot ``robot_id``'s closed route on the campus (its area's route, in the campus
+    frame): the same points as ``Campus.route``, without building a campus."""
+    spec = area_of_robot(robot_id)
+    return np.asarray(area_class(spec.name).make_route(), dtype=np.float64) + np.asarray(spec.origin)
 
 
 # --------------------------------------------------------------------------- campus

@@ -7,13 +7,14 @@ from pathlib import Path
 
 from sim.config import CameraConfig, SimConfig, parse_size
 from sim.dataset import record, verify
-from team.commands.options import add_jobs, add_quiet, finite, int_list, positive, whole
+from team.commands.options import add_jobs, add_quiet, finite, int_list, positive, positive_number, whole
 
 
 def sim_config(args) -> SimConfig:
     w, h = parse_size(args.size)
     camera = CameraConfig(width=w, height=h, gl=args.gl, shadows=args.shadows, multisample=args.multisample)
-    config = SimConfig(seed=args.seed, robots=tuple(args.robots), frames=args.frames, fps=args.fps, camera=camera)
+    config = SimConfig(seed=args.seed, robots=tuple(args.robots), frames=args.frames, fps=args.fps, camera=camera,
+                       laps=getattr(args, "laps", None))
     config.validate()
     return config
 
@@ -23,6 +24,13 @@ def cmd_dataset(args) -> int:
     out = record(config, Path(args.out), jobs=args.jobs, force=args.force, progress=not args.quiet)
     print(f"dataset written to {out}: {config.frames} frames x {len(config.robots)} robots "
           f"(look at {out / 'contact_sheet.png'} and {out / 'map.png'})")
+    if config.laps is not None:
+        from sim.dataset import open_dataset
+        from sim.simulation import laps_driven
+
+        ds = open_dataset(out)
+        driven = ", ".join(f"robot {r} {laps_driven(r, ds.load(r)['poses']):.2f}" for r in ds.robots)
+        print(f"laps driven (asked {config.laps:g}): {driven}")
     return 0
 
 
@@ -53,6 +61,9 @@ def add_commands(sub) -> None:
     p = sub.add_parser("dataset", help="record the headless patrol into a dataset directory")
     p.add_argument("--out", required=True, help="dataset directory to create")
     add_sim_options(p)
+    p.add_argument("--laps", type=positive_number("--laps"), default=None,
+                   help="laps of its route each robot drives over the recording, e.g. 1 or 0.5 (default: "
+                        "the patrol's own speed, 0.5 m/s)")
     p.add_argument("--jobs", type=positive("--jobs"), default=None, help="processes to render with (default: up to 2)")
     p.add_argument("--force", action="store_true", help="replace an existing dataset at --out (only a dataset)")
     add_quiet(p)

@@ -35,6 +35,18 @@ def finite(name):
     return parse
 
 
+def positive_number(name):
+    """A finite number above zero (a fraction allowed)."""
+    number = finite(name)
+
+    def parse(text):
+        value = number(text)
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a number above 0, got {text!r}")
+        return value
+    return parse
+
+
 def int_list(name, minimum=1):
     """Comma-separated whole numbers, each at least ``minimum``, none twice."""
     def parse(text):
