@@ -23,7 +23,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from common.files import write_json
-from sim.config import ROBOT_AREAS, SimConfig
+from sim.config import ROBOT_AREAS, ConfigError, SimConfig
+from sim.simulation import lap_speeds
 from sim.dataset import DatasetError, open_dataset, record
 from team.experiments.report import write_report
 from team.experiments.sweep import RunSpec, SweepError, grid_specs, prepare_out, run_specs, team_of, write_tables
@@ -64,6 +65,13 @@ class Scale:
             raise SweepError(f"--seeds must be a positive number of learning seeds, got {self.seeds}")
         if self.datasets <= 0:
             raise SweepError(f"--datasets must be a positive number of training datasets, got {self.datasets}")
+        if self.one_pass:
+            try:
+                lap_speeds(SimConfig(frames=self.frames, laps=1.0))
+            except ConfigError:
+                raise SweepError(f"the one-pass recordings cannot drive a whole route in {self.frames} frames "
+                                 f"(the longest route needs more at the robots' top speed): use more frames, or "
+                                 f"leave the one-pass grid out") from None
         if self.frames <= 0:
             raise SweepError(f"the dataset needs a positive number of frames, got {self.frames}")
 
@@ -71,7 +79,7 @@ class Scale:
 DEMO_SCALE = Scale(frames=1200, seeds=2, teams=PAPER_TEAMS, periods=PAPER_PERIODS,
                    fine_periods=tuple(range(2, 41, 4)), study_teams=(3, 5), study_periods=(5, 25, 55), study_seeds=2,
                    study_lengths=(1200, 4 * 1200), datasets=1, event_teams=(3,), event_periods=(5, 25, 55),
-                   event_seeds=2)
+                   event_seeds=2, one_pass=False)  # one pass of the road takes more than 1200 frames
 
 
 def ensure_dataset(path: Path, frames: int, seed: int = 0, progress: bool = True, laps: float | None = None):
