@@ -3,5 +3,6 @@
 - ``options``: argument types and the options several commands share;
 - ``data``: ``dataset``, ``verify``;
 - ``learn``: ``learn``, ``live``, ``rerun``;
-- ``experiments``: ``sweep``, ``reproduce``, ``demo``.
+- ``experiments``: ``sweep``, ``reproduce``, ``demo``;
+- ``query``: ``query`` (ask a finished run's memories about an image or a dataset).
 """

@@ -6,5 +6,7 @@
   nodes, message log), as observers of the team;
 - ``sweep``: run specs, the resumable parallel runner, the CSV tables;
 - ``reproduce``: the paper's section 4 (and the demo at a small scale);
+- ``answer``: a finished run's memories read back and asked about images or a dataset
+  (``robot-team query``);
 - ``report``, ``fits``, ``stats``, ``plots``, ``figures``: the analysis and its pictures.
 """
