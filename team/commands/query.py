@@ -80,7 +80,8 @@ def say_dataset(answer, out: Path) -> None:
         print("note: this is the dataset the run learned from: the queries are training frames, not held out")
     _say_dead(answer.dead)
     width = max(len(a.area) for a in (*answer.areas, answer.total))
-    print(f"{'area':<{width}}  queries  " + "  ".join(f"{r:>7}" for r in robots) + "  recognised        RMS")
+    print(f"{'area':<{width}}  queries  " + "  ".join(f"{r:>7}" for r in robots)
+          + f"  {'recognised':>14}  {'RMS':>8}")
     for a in (*answer.areas, answer.total):
         recognised = f"{a.recognised} ({100 * a.recognised_share:.1f}%)"
         print(f"{a.area:<{width}}  {a.queries:>7}  " + "  ".join(f"{a.answered_by[r]:>7}" for r in robots)
@@ -101,14 +102,14 @@ def cmd_query(args) -> int:
         ds = open_query_dataset(query)
         check_outside(out, ds.path, "the query dataset")
         answer = answer_dataset(run, ds, QUERY_STRIDE if args.stride is None else args.stride)
-        say_dataset(answer, out)
         write_dataset_picture(out, run, answer)
+        say_dataset(answer, out)
     else:
         if args.stride is not None:
             raise InputError(f"--stride applies to a query dataset, not to one image ({query}): leave it out")
         answer = answer_image(run, read_image(query))
-        say_image(answer, out)
         write_image_picture(out, run, answer)
+        say_image(answer, out)
     return 0
 
 
