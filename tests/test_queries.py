@@ -111,3 +111,26 @@ def test_queries_must_be_held_out_and_cover_the_team(small_dataset, query_datase
                   "--out", tmp_path / "b", "--quiet")
     assert res.returncode == 2 and "no robot 4" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_a_query_dataset_whose_frames_differ_in_shape_is_refused_in_one_line(small_dataset, query_dataset, tmp_path):
+    import shutil
+
+    from common.files import write_npz
+    from sim.dataset import sha256_file
+
+    bad = tmp_path / "queries_other_shape"
+    shutil.copytree(query_dataset.path, bad)
+    with np.load(bad / "robot2.npz", allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["frames"] = np.zeros((len(arrays["frames"]), 120, 160), np.uint8)
+    write_npz(bad / "robot2.npz", arrays)
+    manifest = json.loads((bad / "manifest.json").read_text())
+    manifest["robots"][1]["sha256"] = sha256_file(bad / "robot2.npz")  # the checksum matches: only the shape is wrong
+    (bad / "manifest.json").write_text(json.dumps(manifest))
+    res = run_cli("learn", small_dataset.path, "--team", "1,2,3", "--rounds", 20, "--queries", bad,
+                  "--out", tmp_path / "run", "--quiet")
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "(200, 120, 160)" in lines[0] and "(200, 60, 80)" in lines[0], \
+        res.stderr
+    assert not (tmp_path / "run").exists()
