@@ -685,7 +685,7 @@ class GrowingNeuralGas:
         block = max(1, _MATCH_BLOCK_FLOATS // (self.dim + len(weights)))
         for start in range(0, n, block):
             with np.errstate(over="ignore", invalid="ignore"):  # refused just below
-                rows = X[start:start + block].astype(np.float64)
+                rows = X[start:start + block].astype(np.float64, copy=False)  # float64 X: no copy
             finite = np.isfinite(rows).all(axis=1)
             if not finite.all():
                 raise ValueError(f"X contains NaN or inf (row {start + int(np.argmin(finite))})")

@@ -59,6 +59,9 @@ class QuerySet:
         self.dataset = ds
         self.stride = stride
         self.frames = np.concatenate(frames).reshape(-1, FRAME_DIM).astype(np.float32) / np.float32(255.0)
+        # The same values in float64, the precision memories match in, converted once per
+        # query set instead of once per memory per sample.
+        self.frames64 = self.frames.astype(np.float64)
         self.poses = np.concatenate(poses)
         self.robot = np.asarray(robots)
         self.areas = [ROBOT_AREAS[r] for r in team]
@@ -114,7 +117,7 @@ def _rms_by_area(sq: np.ndarray, areas: np.ndarray, names) -> dict:
 def recognition(team: Team, queries: QuerySet) -> dict:
     """Per living robot and for the team: the share of each area's queries recognised;
     per living robot, the RMS distance of each area's queries to its best nodes."""
-    ans = team.query(queries.frames)
+    ans = team.query(queries.frames64)
     hit = ans.source == queries.truth[:, None]
     out = {"robots": {name: _by_area(hit[:, j], queries.area, queries.areas) for j, name in enumerate(ans.robots)}}
     out["team"] = _by_area(ans.answering_source() == queries.truth, queries.area, queries.areas)
@@ -135,7 +138,7 @@ def memory_measures(askers, queries: QuerySet, places: NodePlaces) -> dict:
     and RMS by area; for the set, the same of its answer (the nearest best node) and the
     expert rate (the share of each area's queries answered through that area's robot)."""
     askers = list(askers)
-    ans = query_memories(askers, queries.frames)
+    ans = query_memories(askers, queries.frames64)
     n = len(queries.frames)
     hit = ans.source == queries.truth[:, None]
     placed = np.zeros_like(hit)
