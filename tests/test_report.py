@@ -334,8 +334,9 @@ def test_report_keeps_its_sections():
     md = text()
     for words in ("Spearman", "bootstrap", "log R^2", "blind robot", "Where we differ", "replay the recorded patrol"):
         assert words in md
-    for n in range(1, 10):
+    for n in (*range(1, 9), 10):
         assert f"## {n}." in md
+    assert "## 9." not in md  # section 9 (what sharing is worth) comes from team.experiments.worth's numbers only
 
 
 @pytest.mark.parametrize("offset, word", [(0.0, "close to the late-window mean"),
