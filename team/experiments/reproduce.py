@@ -129,8 +129,10 @@ def plan(scale: Scale, out: Path = Path(".")) -> dict:
                     deaths.append(RunSpec(f"death{infix}_n{n}_p{p}_s{s}", team_of(n), p, s, rounds,
                                           events=((rounds // 2, 1, "kill"),), queries=queries, query_every=every,
                                           tags={**tag, "event": "kill"}))
+                    # A joiner is traced five times as often: its first rounds are the question.
                     joins.append(RunSpec(f"join{infix}_n{n}_p{p}_s{s}", team_of(n), p, s, rounds,
-                                         events=((rounds // 4, n, "join"),), queries=queries, query_every=every,
+                                         events=((rounds // 4, n, "join"),), queries=queries,
+                                         query_every=max(1, every // 5),
                                          tags={**tag, "event": "join"}))
         if scale.one_pass:
             one_pass += grid_specs(scale.teams, scale.periods, scale.seeds, rounds, prefix=f"onepass_d{k}",

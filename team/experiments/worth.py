@@ -16,8 +16,8 @@ import numpy as np
 
 from sim.dataset import open_dataset
 from team.experiments.queries import QuerySet, raw_frame_bound
-from team.experiments.report import (LEVEL, SHARE_TOL, SHORT_VERDICT, _and, _fmt, _interval, compare, direction,
-                                     trend_rows)
+from team.experiments.report import (LEVEL, SHARE_TOL, SHORT_VERDICT, _and, _fmt, _interval, _portion, compare,
+                                     direction, trend_rows)
 from team.experiments.sweep import curves, team_of
 from team.experiments.worth_figures import draw_worth
 
@@ -156,9 +156,10 @@ def _death_numbers(results: dict, specs) -> list[dict]:
 
 
 def _join_numbers(results: dict, specs) -> list[dict]:
-    groups = {}
+    groups, resolution = {}, {}
     for s in specs:
         groups.setdefault((len(s.team), s.period), []).append(results[s.name]["event_measures"]["joins"][0])
+        resolution[(len(s.team), s.period)] = results[s.name]["queries"]["every"]
     rows = []
     for (n, p), joins in sorted(groups.items()):
         areas = list(joins[0]["rounds_to_recognise"])
@@ -170,7 +171,7 @@ def _join_numbers(results: dict, specs) -> list[dict]:
         rows.append({"team_size": n, "period": p, "robot": joins[0]["robot"], "round": joins[0]["round"],
                      "samples": len(joins), "areas": per_area, "pairs": len(joins) * len(areas),
                      "learned": len(all_got), "median_rounds": float(np.median(all_got)) if all_got else None,
-                     "threshold": joins[0]["threshold"]})
+                     "threshold": joins[0]["threshold"], "resolution": resolution[(n, p)]})
     return rows
 
 
@@ -201,6 +202,7 @@ def worth_numbers(out: Path, results: dict, runs: dict, training: dict, dirs, rn
     stride = grid[0].query_stride
     nb = {"datasets": len(dirs), "seeds": len({s.seed for s in grid}), "level": LEVEL,
           "query_frames": results[grid[0].name]["queries"]["frames"], "stride": stride,
+          "queries_per_area": results[grid[0].name]["queries"]["frames"] // len(grid[0].team),
           "place": results[grid[0].name]["queries"]["place_threshold"],
           "query_datasets": [{"dir": d["queries"], "seed": d["query_seed"]} for d in dirs]}
     nb["curves"] = {key: _cells(measure_curves(results, grid, key), rng) for key in MEASURES}
@@ -242,8 +244,8 @@ def render_worth(nb: dict) -> list[str]:
     qdirs = _and(f"`{q['dir']}/` (seed {q['seed']})" for q in nb["query_datasets"])
     L.append(f"Held-out queries: every {nb['stride']}th frame of a query dataset recorded with another seed for "
              f"each training dataset ({qdirs}): "
-             f"the same places seen anew, never a training frame; {nb['query_frames']} queries for a team of the "
-             f"first grid run. A query of area k is **recognised** by a memory when its best node's dominant "
+             f"the same places seen anew, never a training frame; {nb['queries_per_area']} queries of each area. "
+             f"A query of area k is **recognised** by a memory when its best node's dominant "
              f"provenance is area k's robot; it is **placed** when, beside that, the node's place (the pose of its "
              f"nearest training frame from that robot) is within {nb['place']['metres']:g} m and "
              f"{nb['place']['degrees']:g} degrees of the query's pose. The team answers with the robot whose best "
@@ -332,17 +334,32 @@ def _death_section(nb) -> list[str]:
         L.append(f"| {r['team_size']} | {r['period']} | {_fmt(r['own_at_death'])}% | {_fmt(r['at_death'])}% | "
                  f"{_fmt(r['at_end'])}% | {_fmt(r['rms_at_death'], 3)} / {_fmt(r['rms_at_end'], 3)} "
                  f"({_fmt(r['own_rms_at_death'], 3)}) | {r['halved']} of {r['samples']} | {half} |")
-    kept = [r for r in nb["deaths"] if r["halved"] == 0]
-    lost = [r for r in nb["deaths"] if r["halved"] == r["samples"]]
+    halved = sum(r["halved"] for r in nb["deaths"])
+    total = sum(r["samples"] for r in nb["deaths"])
     L.append("")
-    L.append(f"The survivors' recognition of the dead robot's area halves before the end in every sample for "
-             f"{len(lost)} of {len(nb['deaths'])} settings and in none for {len(kept)}. "
-             + ("What the team knew of the area does not die with the robot while keyframes of it still circulate: "
-                "teammates relay the keyframes they hold, with their provenance, so the area's nodes live on in "
-                "their memories, and fade as their own frames overwrite them."
-                if kept else
-                "The area's nodes fade from the survivors' memories once nobody sends fresh keyframes of it: "
-                "their own frames overwrite them.") + "\n")
+    L.append(f"The survivors' recognition of the dead robot's area falls to half of its value at the death before "
+             f"the run ends in {halved} of {total} samples ({_portion(halved, total)}); in the others what the team "
+             f"knew of the area outlives the robot to the end of the run.")
+    by_team = {}
+    for r in nb["deaths"]:
+        by_team.setdefault(r["team_size"], []).append(r)
+    faster = []
+    for n, rows in sorted(by_team.items()):
+        short, long_ = rows[0], rows[-1]
+        if len(rows) < 2:
+            continue
+        how = compare(short["halved"] / short["samples"], long_["halved"] / long_["samples"], "more often",
+                      "less often", "about as often", rel_tol=0, abs_tol=0.15)
+        L.append(f"In a team of {n} it halves {how} at period {short['period']} ({short['halved']} of "
+                 f"{short['samples']}) than at period {long_['period']} ({long_['halved']} of {long_['samples']}).")
+        if how == "more often":
+            faster.append(n)
+    if faster:
+        L.append(f"Why, from the memories (teams of {_and(faster)}): after the death nobody sends fresh keyframes of "
+                 f"the area, and every input a survivor learns moves its winner by eps_b; at a short period the "
+                 f"survivors learn more keyframes of each other per round, so the dead robot's nodes are taken over "
+                 f"sooner, while at a long period they are relayed and overwritten rarely and live longer.")
+    L.append("")
     return L
 
 
@@ -352,7 +369,8 @@ def _join_section(nb) -> list[str]:
     L = ["### A late joiner\n"]
     j0 = nb["joins"][0]
     L.append(f"{j0['robot']} joins at round {j0['round']} from two noise nodes; rounds until it first recognises at "
-             f"least {j0['threshold']:.0%} of a teammate's area's queries:\n")
+             f"least {j0['threshold']:.0%} of a teammate's area's queries (the queries are asked every "
+             f"{j0['resolution']} rounds, so that is the resolution):\n")
     L.append("| team | period | areas learned (of area x sample pairs) | median rounds |")
     L.append("|---|---|---|---|")
     for r in nb["joins"]:
@@ -363,12 +381,12 @@ def _join_section(nb) -> list[str]:
         by_team.setdefault(r["team_size"], []).append(r)
     for n, rows in by_team.items():
         fast, slow = rows[0], rows[-1]
-        if fast["median_rounds"] is not None and slow["median_rounds"] is not None:
-            L.append(f"\nTeam of {n}: at period {fast['period']} the joiner needs a median of "
-                     f"{fast['median_rounds']:.0f} rounds, at period {slow['period']} "
-                     f"{slow['median_rounds']:.0f}: "
+        if fast["median_rounds"] is not None and slow["median_rounds"] is not None and len(rows) > 1:
+            L.append(f"\nTeam of {n}: the joiner needs a median of {fast['median_rounds']:.0f} rounds at period "
+                     f"{fast['period']} and {slow['median_rounds']:.0f} at period {slow['period']}: "
                      + compare(slow["median_rounds"], fast["median_rounds"], "rarer keyframes make it slower",
-                               "rarer keyframes make it faster", "about the same"))
+                               "rarer keyframes make it faster", "about the same",
+                               abs_tol=fast["resolution"]) + ".")
     L.append("")
     return L
 
