@@ -2,7 +2,9 @@
 
 - ``team.team``: ``Robot``, ``Team``, ``TeamConfig`` (its ``gng`` a ``memory.GNGParams``),
   ``TeamObserver`` (what measurements plug into), the share measures;
-- ``team.messages``: keyframe messages (plain data) and the in-process bus;
+- ``team.strategies``: sharing strategies, which keyframes a robot sends each period and
+  to which teammates (``random``, the paper's, is the default);
+- ``team.messages``: keyframe messages and memory digests (plain data) and the in-process bus;
 - ``team.sources``: where frames come from (a recorded dataset, the live simulation).
 
 Above it, and never imported by it: ``team.experiments`` (runs, sweeps, observers that

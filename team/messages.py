@@ -1,9 +1,13 @@
-"""Keyframe messages and the in-process bus that carries them (Algorithm 2's broadcast).
+"""Keyframe messages, memory digests and the in-process bus that carries them
+(Algorithm 2's broadcast, and the addressed sends of the sharing strategies).
 
 A message is plain data: the keyframe image as little-endian float32 bytes, its
-provenance over the team's named sources, the sender and the round. Nothing is pickled,
+provenance over the team's named sources, the sender, the round, the strategy that chose
+it and its recipients (None: every teammate, the paper's broadcast). Nothing is pickled,
 so a transport between processes (a socket, ROS) can carry the same messages: see
-``to_json``/``from_json``.
+``to_json``/``from_json``. A digest (:class:`MemoryDigest`) is a robot's compact summary
+of its memory for teammates (the ``targeted`` strategy): its cluster keyframes at 20x15
+as bytes, and their dominant sources.
 """
 
 from __future__ import annotations
@@ -15,19 +19,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+DEFAULT_STRATEGY = "random"  # the paper's: one random cluster to everyone
+
 
 @dataclass(frozen=True)
 class KeyframeMessage:
-    sender: str                 # source name of the broadcasting robot, e.g. "robot3"
-    round: int                  # round in which it was broadcast
+    sender: str                 # source name of the sending robot, e.g. "robot3"
+    round: int                  # round in which it was sent
     image: bytes                # keyframe, float32 little-endian, 4800 values in [0, 1]
     provenance: tuple           # floats on the simplex, in the order of ``sources``
     sources: tuple              # the team's source names
+    strategy: str = DEFAULT_STRATEGY  # the sharing strategy that chose it (team.strategies)
+    recipients: tuple | None = None   # robot names it is addressed to; None: every teammate
 
     @classmethod
-    def make(cls, sender: str, round_: int, keyframe: np.ndarray, provenance: np.ndarray, sources) -> "KeyframeMessage":
+    def make(cls, sender: str, round_: int, keyframe: np.ndarray, provenance: np.ndarray, sources,
+             strategy: str = DEFAULT_STRATEGY, recipients=None) -> "KeyframeMessage":
         return cls(sender, int(round_), np.asarray(keyframe, dtype="<f4").tobytes(),
-                   tuple(float(p) for p in provenance), tuple(sources))
+                   tuple(float(p) for p in provenance), tuple(sources), str(strategy),
+                   None if recipients is None else tuple(recipients))
 
     def vector(self) -> np.ndarray:
         return np.frombuffer(self.image, dtype="<f4").astype(np.float32)
@@ -37,7 +47,18 @@ class KeyframeMessage:
 
     def to_json(self) -> dict:
         return {"sender": self.sender, "round": self.round, "image": base64.b64encode(self.image).decode("ascii"),
-                "provenance": list(self.provenance), "sources": list(self.sources)}
+                "provenance": list(self.provenance), "sources": list(self.sources), **self._optional()}
+
+    def _optional(self) -> dict:
+        # The paper's broadcast of a random cluster encodes as it always did (the same bytes,
+        # so earlier bandwidth figures and reruns stay identical): the strategy is written
+        # only when it is not "random", the recipients only when addressed.
+        d = {}
+        if self.strategy != DEFAULT_STRATEGY:
+            d["strategy"] = self.strategy
+        if self.recipients is not None:
+            d["recipients"] = list(self.recipients)
+        return d
 
     def encoded_size(self) -> int:
         """Bytes of ``json.dumps(self.to_json())``, without encoding the image: base64 of n
@@ -47,35 +68,78 @@ class KeyframeMessage:
 
     def to_json_without_image(self) -> dict:
         return {"sender": self.sender, "round": self.round, "provenance": list(self.provenance),
-                "sources": list(self.sources)}
+                "sources": list(self.sources), **self._optional()}
 
     @classmethod
     def from_json(cls, d: dict) -> "KeyframeMessage":
+        recipients = d.get("recipients")
         return cls(str(d["sender"]), int(d["round"]), base64.b64decode(d["image"]),
-                   tuple(float(p) for p in d["provenance"]), tuple(d["sources"]))
+                   tuple(float(p) for p in d["provenance"]), tuple(d["sources"]),
+                   str(d.get("strategy", DEFAULT_STRATEGY)), None if recipients is None else tuple(recipients))
+
+
+@dataclass(frozen=True)
+class MemoryDigest:
+    """What a robot tells its teammates about its memory: one entry per cluster, its
+    keyframe downsampled to ``shape`` (height, width) as uint8 grey levels (0-255, i.e.
+    round(255 x) of the [0, 1] keyframe), and the cluster's dominant source (the largest
+    component of the keyframe's provenance). Broadcast to every teammate."""
+
+    sender: str
+    round: int
+    images: bytes               # uint8, len(dominant) x height x width, row-major
+    shape: tuple                # (height, width) of one entry, e.g. (15, 20)
+    dominant: tuple             # per entry: the source name of its largest provenance component
+    recipients: tuple | None = None  # always None: a digest goes to every teammate
+
+    def entries(self) -> np.ndarray:
+        """float32 (n, height * width) in [0, 1]: the digest's keyframes, flat."""
+        n, (h, w) = len(self.dominant), self.shape
+        return np.frombuffer(self.images, dtype=np.uint8).reshape(n, h * w).astype(np.float32) / np.float32(255.0)
+
+    def to_json(self) -> dict:
+        return {"sender": self.sender, "round": self.round, "shape": list(self.shape),
+                "images": base64.b64encode(self.images).decode("ascii"), "dominant": list(self.dominant)}
+
+    def encoded_size(self) -> int:
+        """Bytes of ``json.dumps(self.to_json())``: what a digest costs in bandwidth."""
+        return len(json.dumps(self.to_json()).encode())
+
+    @classmethod
+    def from_json(cls, d: dict) -> "MemoryDigest":
+        return cls(str(d["sender"]), int(d["round"]), base64.b64decode(d["images"]), tuple(int(v) for v in d["shape"]),
+                   tuple(str(s) for s in d["dominant"]))
 
 
 class KeyframeBus:
-    """Synchronous broadcast: what is sent in round t is delivered in round t + 1."""
+    """Synchronous delivery: what is sent in round t is delivered in round t + 1. Carries
+    anything with a ``sender`` and ``recipients`` (keyframe messages, digests)."""
 
     def __init__(self, members):
         self.members = list(members)
         self._pending = []
         self.sent = 0
 
-    def broadcast(self, message: KeyframeMessage) -> None:
+    def broadcast(self, message) -> None:
+        """Send ``message`` to its recipients (every member but the sender when None)."""
         if message.sender not in self.members:
             raise ValueError(f"unknown sender {message.sender!r}")
+        if message.recipients is not None:
+            unknown = [r for r in message.recipients if r not in self.members or r == message.sender]
+            if unknown:
+                raise ValueError(f"{message.sender} addressed {unknown[0]!r}, not a teammate of it")
         self._pending.append(message)
         self.sent += 1
 
     def deliver(self) -> dict:
-        """Messages of the previous round by recipient: every member but the sender,
-        in the order they were sent."""
+        """Messages of the previous round by recipient, each in the order sent: a
+        broadcast goes to every member but the sender, an addressed message to its
+        recipients only."""
         inboxes = defaultdict(list)
         for msg in self._pending:
+            to = msg.recipients
             for member in self.members:
-                if member != msg.sender:
+                if member != msg.sender and (to is None or member in to):
                     inboxes[member].append(msg)
         self._pending = []
         return inboxes

@@ -3,21 +3,30 @@
 Each round, in this order (DESIGN.md, "The team"):
 
 1. every sighted robot captures its frame for the round;
-2. every robot accepts the keyframes broadcast to it in the previous round;
+2. every robot accepts the keyframes sent to it in the previous round;
 3. it feeds its own frame, then the accepted keyframes, to its memory (each one GNG
    input; a keyframe carries its cluster's provenance, so provenance passes on);
-4. every ``period`` rounds, every robot picks one of its clusters at random and
-   broadcasts that cluster's keyframe, with its provenance, to every other robot.
+4. every ``period`` rounds, every robot's sharing strategy (:mod:`team.strategies`,
+   ``TeamConfig.strategy``) chooses which of its clusters' keyframes it sends, each with
+   its provenance, and to which teammates. The paper's, ``random`` (the default), picks
+   one cluster at random and broadcasts its keyframe to every other robot. A broadcast
+   is delivered to every robot but its sender, an addressed keyframe to its recipients
+   only, each inbox in the order sent. With ``targeted``, every ``digest_every`` rounds
+   each robot also broadcasts a digest of its memory (after its keyframes); digests are
+   delivered the next round too, to the strategies, before they choose.
 
-A blind robot has no camera: it does steps 2-4 only.
+A blind robot has no camera: it does steps 2-4 only. Addressed keyframes go to the
+teammates alive in the round; what is sent to a robot that is dead (or not yet joined)
+in the next round is lost, as its copy of a broadcast is.
 
-Observers (:class:`TeamObserver`) see each memory input, each broadcast and the end of
-each round; they measure, they never change learning. A team without observers pays
-nothing for them.
+Observers (:class:`TeamObserver`) see each memory input, each keyframe message and digest
+sent, and the end of each round; they measure, they never change learning. A team
+without observers pays nothing for them.
 
 Randomness: child 1 of the run seed is the team's (child 0 is the simulation's); within
 it each robot has a stream keyed by its id, split into its memory's start nodes and its
-choice of cluster, so adding a robot changes no other robot's randomness.
+choice of cluster (the only stream a strategy draws from), so adding a robot changes no
+other robot's randomness.
 """
 
 from __future__ import annotations
@@ -31,7 +40,8 @@ from tqdm import tqdm
 from common.errors import InputError, SchemaError
 from common.frames import FRAME_DIM
 from memory import NOISE_SOURCE, GNGParams, GrowingNeuralGas
-from team.messages import KeyframeBus, KeyframeMessage
+from team.messages import DEFAULT_STRATEGY, KeyframeBus, KeyframeMessage, MemoryDigest
+from team.strategies import DIGEST_EVERY, STRATEGIES, SharingStrategy, make_strategy
 
 BLIND_ID = 6          # the blind robot's id: the campus has robots 1-5
 
@@ -55,6 +65,8 @@ class TeamConfig:
     rounds: int = 2500
     gng: GNGParams = field(default_factory=GNGParams)
     events: tuple = ()           # (round, robot id, "kill" | "join"), in round order
+    strategy: str = DEFAULT_STRATEGY  # which keyframes to send, to whom (team.strategies)
+    digest_every: int = DIGEST_EVERY  # rounds between digests (only the "targeted" strategy sends them)
 
     def validate(self) -> None:
         if not self.team:
@@ -72,6 +84,26 @@ class TeamConfig:
         if self.seed < 0:
             raise TeamConfigError(f"--seed must be a non-negative whole number, got {self.seed}")
         self._validate_events()
+        self._validate_strategy()
+
+    def _validate_strategy(self) -> None:
+        names = ", ".join(STRATEGIES)
+        if self.strategy not in STRATEGIES:
+            raise TeamConfigError(f"unknown strategy {self.strategy!r}: --strategy is one of {names}")
+        if not _is_int(self.digest_every) or self.digest_every <= 0:
+            raise TeamConfigError(f"--digest-every must be a positive number of rounds, got {self.digest_every!r} "
+                                  f"(it sets how often --strategy targeted sends digests; strategies: {names})")
+        if self.digest_every != DIGEST_EVERY and not STRATEGIES[self.strategy].uses_digests:
+            raise TeamConfigError(f"--digest-every applies only to --strategy targeted, not {self.strategy} "
+                                  f"(strategies: {names})")
+
+    @property
+    def uses_digests(self) -> bool:
+        return STRATEGIES[self.strategy].uses_digests
+
+    def make_strategy(self) -> SharingStrategy:
+        """A new instance of the team's strategy, for one robot."""
+        return make_strategy(self.strategy, self.digest_every)
 
     def _validate_events(self) -> None:
         seen = {}
@@ -111,6 +143,10 @@ class TeamConfig:
              "rounds": self.rounds, "gng": self.gng.to_dict()}
         if self.events:  # a run without events keeps the config it always had
             d["events"] = [{"round": r, "robot": source_name(i), "event": k} for r, i, k in self.events]
+        if self.strategy != DEFAULT_STRATEGY:  # so does a run of the paper's random cluster
+            d["strategy"] = self.strategy
+            if self.uses_digests:
+                d["digest_every"] = self.digest_every
         return d
 
     @classmethod
@@ -122,9 +158,17 @@ class TeamConfig:
         unknown = sorted(set(d) - fields)
         if unknown:
             raise SchemaError(f"{where}.{unknown[0]} is not a team setting (known: {', '.join(sorted(fields))})")
-        missing = sorted(fields - set(d) - {"events"})
+        missing = sorted(fields - set(d) - {"events", "strategy", "digest_every"})
         if missing:
             raise SchemaError(f"{where}.{missing[0]} is missing")
+        strategy = d.get("strategy", DEFAULT_STRATEGY)
+        if not isinstance(strategy, str):
+            raise SchemaError(f"{where}.strategy must be a strategy's name ({', '.join(STRATEGIES)}), got {strategy!r}")
+        if "digest_every" in d:
+            if not _is_int(d["digest_every"]):
+                raise SchemaError(f"{where}.digest_every must be a whole number, got {d['digest_every']!r}")
+            if strategy not in STRATEGIES or not STRATEGIES[strategy].uses_digests:
+                raise SchemaError(f"{where}.digest_every is a setting of the targeted strategy, not of {strategy!r}")
         team = d["team"]
         if not isinstance(team, list) or not all(_is_int(r) for r in team):
             raise SchemaError(f"{where}.team must be a list of robot ids, got {team!r}")
@@ -134,7 +178,8 @@ class TeamConfig:
         if not isinstance(d["blind"], bool):
             raise SchemaError(f"{where}.blind must be true or false, got {d['blind']!r}")
         config = cls(team=tuple(team), period=d["period"], blind=d["blind"], seed=d["seed"], rounds=d["rounds"],
-                     gng=GNGParams.from_dict(d["gng"], strict=True), events=_events_from(d.get("events", []), where))
+                     gng=GNGParams.from_dict(d["gng"], strict=True), events=_events_from(d.get("events", []), where),
+                     strategy=strategy, digest_every=d.get("digest_every", DIGEST_EVERY))
         config.validate()
         return config
 
@@ -190,17 +235,20 @@ class TeamObserver:
         pass
 
     def on_broadcast(self, robot: "Robot", message: KeyframeMessage) -> None:
-        pass
+        """Each keyframe message sent (a broadcast, or addressed to some teammates)."""
+
+    def on_digest(self, robot: "Robot", digest: MemoryDigest) -> None:
+        """Each digest sent (the ``targeted`` strategy's)."""
 
     def after_round(self, team: "Team") -> None:
         pass
 
 
 class Robot:
-    """A camera stream (or none: blind), a GNG memory and an inbox."""
+    """A camera stream (or none: blind), a GNG memory, a sharing strategy and an inbox."""
 
     def __init__(self, robot_id: int, sources, params: GNGParams, memory_rng, choice_rng, blind: bool = False,
-                 observers=()):
+                 observers=(), strategy: SharingStrategy | None = None):
         self.id = robot_id
         self.name = source_name(robot_id)
         self.blind = blind
@@ -209,6 +257,7 @@ class Robot:
         self.memory = GrowingNeuralGas(dim=FRAME_DIM, sources=list(self.sources), params=params,
                                        random_state=memory_rng)
         self.choice_rng = choice_rng
+        self.strategy = strategy if strategy is not None else make_strategy(DEFAULT_STRATEGY)
         self.observers = tuple(observers)
         self.inbox = []
         self.received = 0
@@ -237,15 +286,26 @@ class Robot:
         for o in self.observers:
             o.after_input(self, x, q, kind)
 
-    def broadcast(self, round_: int) -> KeyframeMessage:
-        """Step 4: the keyframe of a randomly chosen cluster, with its provenance."""
-        clusters = self.memory.clusters()
-        c = int(self.choice_rng.integers(len(clusters)))
-        keyframe, provenance = self.memory.keyframe(c)
-        msg = KeyframeMessage.make(self.name, round_, keyframe, provenance, self.sources)
+    def send_keyframes(self, round_: int, teammates: tuple = ()) -> list:
+        """Step 4: the keyframes the strategy chooses, each with its cluster's provenance and
+        its recipients (None: every teammate); ``teammates`` are the other robots alive."""
+        messages = []
+        for send in self.strategy.choose(self, round_, teammates):
+            keyframe, provenance = self.memory.keyframe(send.cluster)
+            msg = KeyframeMessage.make(self.name, round_, keyframe, provenance, self.sources, self.strategy.name,
+                                       send.recipients)
+            self.strategy.sent(round_, keyframe, send.recipients)
+            for o in self.observers:
+                o.on_broadcast(self, msg)
+            messages.append(msg)
+        return messages
+
+    def send_digest(self, round_: int) -> MemoryDigest:
+        """The strategy's digest of this memory, for every teammate."""
+        digest = self.strategy.digest(self, round_)
         for o in self.observers:
-            o.on_broadcast(self, msg)
-        return msg
+            o.on_digest(self, digest)
+        return digest
 
     def composition(self) -> dict:
         """Nodes by the memory's dominant provenance source: ``{source: count}``, every source."""
@@ -343,9 +403,12 @@ class Team:
         self.observers = tuple(observers)
         streams = config.streams()
         self.robots = [Robot(rid, config.sources, config.gng, *streams[rid], blind=(rid == BLIND_ID and config.blind),
-                             observers=self.observers)
+                             observers=self.observers, strategy=config.make_strategy())
                        for rid in config.members]
         self.bus = KeyframeBus([r.name for r in self.robots])
+        self.digest_bus = KeyframeBus([r.name for r in self.robots])  # digests: used by "targeted" only
+        self._digest_every = config.digest_every if config.uses_digests else 0
+        self._by_name = {r.name: r for r in self.robots}
         self.round = 0
         self._events = {}
         for rnd, rid, kind in config.events:
@@ -367,15 +430,27 @@ class Team:
             else:
                 robot.died_round = t
         inboxes = self.bus.deliver()                       # step 2: last round's keyframes
+        if self._digest_every:                             # and digests, to the strategies
+            for name, digests in self.digest_bus.deliver().items():
+                robot = self._by_name[name]
+                if robot.active:
+                    for digest in digests:
+                        robot.strategy.receive_digest(digest)
         for robot in self.robots:
             if not robot.active:                           # nothing is delivered to it
                 continue
             robot.inbox = inboxes.get(robot.name, [])
             robot.learn(None if robot.blind else frames[robot.id])  # steps 1 and 3
-        if (t + 1) % self.config.period == 0:              # step 4
+        if (t + 1) % self.config.period == 0:              # step 4, through the strategy
+            living = [r.name for r in self.robots if r.active]
             for robot in self.robots:
                 if robot.active:
-                    self.bus.broadcast(robot.broadcast(t))
+                    for msg in robot.send_keyframes(t, tuple(n for n in living if n != robot.name)):
+                        self.bus.broadcast(msg)
+        if self._digest_every and (t + 1) % self._digest_every == 0:
+            for robot in self.robots:
+                if robot.active:
+                    self.digest_bus.broadcast(robot.send_digest(t))
         self.round += 1
         for o in self.observers:
             o.after_round(self)

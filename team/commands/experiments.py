@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from sim.dataset import open_dataset
-from team.commands.learn import add_event_options, add_query_options, events_of
+from team.commands.learn import add_event_options, add_query_options, add_strategy_options, events_of, strategy_of
 from team.commands.options import add_quiet, int_list, positive
 from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce
 from team.experiments.queries import QuerySet
@@ -29,7 +29,8 @@ def cmd_sweep(args) -> int:
         queries = str(qds.path)
     specs = grid_specs(args.teams, args.periods, args.seeds, rounds, prefix="sweep", loop=args.loop,
                        frame_skip=args.frame_skip, events=events_of(args), queries=queries,
-                       query_stride=args.query_stride, query_every=args.query_every, central=args.central)
+                       query_stride=args.query_stride, query_every=args.query_every, central=args.central,
+                       **strategy_of(args))
     for spec in specs:
         spec.config().validate()  # every event names a robot of every team, within the run
     check_dataset_fits(ds, rounds, args.loop, args.teams)
@@ -77,10 +78,11 @@ def add_commands(sub) -> None:
     p.add_argument("--rounds", type=positive("--rounds"), default=None, help="rounds per run (default: the dataset's frames)")
     p.add_argument("--loop", action="store_true", help="replay the patrol for runs longer than the dataset")
     p.add_argument("--frame-skip", action="store_true", help="the paper's optional frame skipping")
+    add_strategy_options(p)
     add_event_options(p)
     add_query_options(p)
     p.add_argument("--central", action="store_true",
-                   help="also learn a central memory fed every broadcast keyframe (the paper's alternative)")
+                   help="also learn a central memory fed every keyframe sent (the paper's alternative)")
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
     add_quiet(p)
     p.set_defaults(func=cmd_sweep, paths=("dataset", "out", "queries"))

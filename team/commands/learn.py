@@ -16,7 +16,8 @@ from team.experiments.queries import QUERY_EVERY, QUERY_STRIDE, QueryError, Quer
 from team.experiments.run import RunOptions, check_result, run_team
 from team.experiments.sweep import dataset_record, gng_params
 from team.sources import DatasetSource, LiveSource
-from team.team import TeamConfig, parse_events
+from team.strategies import DIGEST_EVERY, STRATEGIES
+from team.team import TeamConfig, TeamConfigError, parse_events
 
 
 def _say_where(out: Path, result: dict, seconds: float) -> None:
@@ -66,11 +67,22 @@ def events_of(args) -> tuple:
     return tuple(sorted(events))
 
 
+def strategy_of(args) -> dict:
+    """The --strategy and --digest-every options as config settings."""
+    strategy = args.strategy
+    if args.digest_every is None:
+        return {"strategy": strategy, "digest_every": DIGEST_EVERY}
+    if strategy in STRATEGIES and not STRATEGIES[strategy].uses_digests:
+        raise TeamConfigError(f"--digest-every applies only to --strategy targeted, not {strategy} "
+                              f"(strategies: {', '.join(STRATEGIES)})")
+    return {"strategy": strategy, "digest_every": args.digest_every}
+
+
 def cmd_learn(args) -> int:
     ds = open_dataset(args.dataset)
     rounds = args.rounds if args.rounds is not None else ds.frames
     config = TeamConfig(team=tuple(args.team), period=args.period, blind=args.blind, seed=args.seed,
-                        rounds=rounds, gng=gng_params(args.frame_skip), events=events_of(args))
+                        rounds=rounds, gng=gng_params(args.frame_skip), events=events_of(args), **strategy_of(args))
     config.validate()
     source = DatasetSource(ds, config.team, rounds, loop=args.loop)
     queries = QuerySet(open_dataset(args.queries), config.team, args.query_stride, training=ds) if args.queries else None
@@ -89,7 +101,8 @@ def _live_source(team, live: dict):
 
 def cmd_live(args) -> int:
     config = TeamConfig(team=tuple(args.team), period=args.period, blind=args.blind, seed=args.seed,
-                        rounds=args.frames, gng=gng_params(args.frame_skip), events=events_of(args))
+                        rounds=args.frames, gng=gng_params(args.frame_skip), events=events_of(args),
+                        **strategy_of(args))
     config.validate()
     w, h = parse_size(args.size)
     live = {"seed": args.seed, "frames": args.frames, "size": [w, h], "gl": args.gl}
@@ -160,11 +173,20 @@ def _team_options(p):
     p.add_argument("--seed", type=whole("--seed", 0), default=0, help="run seed (default 0)")
     p.add_argument("--frame-skip", action="store_true", help="the paper's optional frame skipping")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--log-messages", action="store_true", help="write every broadcast keyframe to messages.npz")
+    p.add_argument("--log-messages", action="store_true", help="write every keyframe message sent to messages.npz")
     p.add_argument("--central", action="store_true",
-                   help="also learn a central memory fed every broadcast keyframe (the paper's alternative)")
+                   help="also learn a central memory fed every keyframe sent (the paper's alternative)")
+    add_strategy_options(p)
     add_event_options(p)
     _output_options(p)
+
+
+def add_strategy_options(p):
+    p.add_argument("--strategy", default="random", metavar="NAME",
+                   help=f"which keyframes each robot sends, to whom: {', '.join(STRATEGIES)} (default random: "
+                        f"the paper's random cluster to everyone)")
+    p.add_argument("--digest-every", type=whole("--digest-every"), default=None, metavar="K",
+                   help=f"rounds between the memory digests of --strategy targeted (default {DIGEST_EVERY})")
 
 
 def add_event_options(p):

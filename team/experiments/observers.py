@@ -1,6 +1,7 @@
 """What the experiments measure while a team learns, as observers of the team
 (:class:`team.team.TeamObserver`): the share measures over the rounds, the flows of
-foreign nodes input by input, and every broadcast keyframe. None of them changes what
+foreign nodes input by input, every keyframe message sent and the bytes sent (keyframes
+and digests). None of them changes what
 the robots learn; a run without them pays nothing for them.
 """
 
@@ -45,7 +46,7 @@ class ShareTrace(TeamObserver):
 
 
 class MessageLog(TeamObserver):
-    """Every broadcast keyframe, in the order sent."""
+    """Every keyframe message sent (broadcast or addressed), in the order sent."""
 
     def __init__(self):
         self.messages = []
@@ -55,24 +56,37 @@ class MessageLog(TeamObserver):
 
 
 class Bandwidth(TeamObserver):
-    """Bytes each robot sends, as the message format encodes them (``to_json``)."""
+    """Bytes each robot sends, as the message formats encode them (``to_json``): its
+    keyframe messages and, for a strategy that sends them, its digests. A message counts
+    once however many teammates it is addressed to (one transmission, as a broadcast)."""
 
     def __init__(self, config: TeamConfig):
         self.messages = {source_name(r): 0 for r in config.members}
         self.bytes = dict.fromkeys(self.messages, 0)
+        self.digests = dict.fromkeys(self.messages, 0) if config.uses_digests else None
+        self.digest_bytes = dict.fromkeys(self.messages, 0)
 
     def on_broadcast(self, robot, message) -> None:
         self.messages[robot.name] += 1
         self.bytes[robot.name] += message.encoded_size()
 
+    def on_digest(self, robot, digest) -> None:
+        self.digests[robot.name] += 1
+        self.digest_bytes[robot.name] += digest.encoded_size()
+
     def summary(self, recorded: dict, rounds: int, fps: float) -> dict:
         """Per robot: what it sent per second of simulated time, against streaming its own
-        80x60 grey video at ``fps``, raw and as PNG frames (the mean size of every 25th)."""
+        80x60 grey video at ``fps``, raw and as PNG frames (the mean size of every 25th).
+        ``bytes_sent`` counts keyframes and digests; with digests, ``digests`` and
+        ``digest_bytes`` give their part."""
         seconds = rounds / fps
         robots = {}
-        for name, sent in self.bytes.items():
+        for name, keyframe_bytes in self.bytes.items():
             rid = int(name.removeprefix("robot"))
+            sent = keyframe_bytes + self.digest_bytes[name]
             entry = {"messages": self.messages[name], "bytes_sent": sent, "bytes_per_s": sent / seconds}
+            if self.digests is not None:
+                entry.update({"digests": self.digests[name], "digest_bytes": self.digest_bytes[name]})
             if rid in recorded:
                 frames = np.asarray(recorded[rid])
                 raw = frames[0].size * fps
@@ -80,8 +94,11 @@ class Bandwidth(TeamObserver):
                 entry.update({"raw_video_bytes_per_s": float(raw), "png_video_bytes_per_s": float(png),
                               "vs_raw_video": sent / seconds / raw, "vs_png_video": sent / seconds / png})
             robots[name] = entry
-        return {"fps": fps, "seconds": seconds, "encoding": "KeyframeMessage.to_json (float32 keyframe, base64)",
-                "robots": robots}
+        out = {"fps": fps, "seconds": seconds, "encoding": "KeyframeMessage.to_json (float32 keyframe, base64)",
+               "robots": robots}
+        if self.digests is not None:
+            out["digest_encoding"] = "MemoryDigest.to_json (each cluster's keyframe at 20x15, uint8, base64)"
+        return out
 
 
 FLOW_KEYS = ("own_inputs", "keyframe_inputs", "own_taken_over", "foreign_overwritten", "foreign_won_back",

@@ -52,7 +52,7 @@ class RunOptions:
     """How a run is observed and written; none of it changes what the robots learn."""
     figures: bool = True
     instrument: bool = False     # count the flows of foreign nodes input by input
-    log_messages: bool = False   # write every broadcast keyframe to messages.npz
+    log_messages: bool = False   # write every keyframe message sent to messages.npz
     trace_every: int = 10        # rounds between samples of node count and share %
     central: bool = False        # learn the central-memory baseline beside the team
 
@@ -231,13 +231,18 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
 
 
 def write_messages(path: Path, messages) -> None:
-    """Every broadcast of a run as plain arrays: sender, round, image, provenance."""
+    """Every keyframe message of a run as plain arrays: sender, round, image, provenance,
+    the strategy that chose it and its recipients (comma-separated names; "" for a
+    broadcast to every teammate)."""
     write_npz(path, {
         "sender": np.array([m.sender for m in messages], dtype="U16"),
         "round": np.array([m.round for m in messages], dtype=np.int64),
         "image": np.array([m.vector() for m in messages], dtype=np.float32).reshape(len(messages), -1),
         "provenance": np.array([m.provenance for m in messages], dtype=np.float64).reshape(len(messages), -1),
         "sources": np.array(messages[0].sources if messages else [], dtype="U16"),
+        "strategy": np.array([m.strategy for m in messages], dtype="U16"),
+        "recipients": np.array([",".join(m.recipients) if m.recipients is not None else "" for m in messages],
+                               dtype="U64"),
     })
 
 

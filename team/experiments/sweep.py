@@ -5,8 +5,8 @@
   worker processes. A run counts as complete only when its ``result.json`` and memory
   files load and its recorded spec matches the new one in every setting that changes
   its result (the dataset's identity, by its manifest's checksum rather than its path,
-  team, period, seed, rounds, loop, frame skip, GNG parameters, blind, what is measured
-  and the format version); any other run in its place is redone, and replaced only
+  team, period, seed, rounds, loop, frame skip, GNG parameters, blind, sharing strategy,
+  what is measured and the format version); any other run in its place is redone, and replaced only
   when the new one is complete.
 - Stopping: Ctrl-C or SIGTERM stops the workers at once (they ignore SIGINT, and are
   terminated by the main process); a worker whose main process dies (even by SIGKILL)
@@ -40,6 +40,8 @@ from sim.dataset import open_dataset
 from team.experiments.queries import QUERY_EVERY, QUERY_STRIDE, QuerySet
 from team.experiments.run import RESULT_FORMAT_VERSION, RunOptions, load_result, run_team
 from team.sources import DatasetSource
+from team.messages import DEFAULT_STRATEGY
+from team.strategies import DIGEST_EVERY, STRATEGIES
 from team.team import TeamConfig
 
 EXPERIMENT_MARKER = "robot-team.json"
@@ -69,11 +71,14 @@ class RunSpec:
     query_stride: int = QUERY_STRIDE
     query_every: int = QUERY_EVERY
     central: bool = False       # learn the central-memory baseline
+    strategy: str = DEFAULT_STRATEGY  # the sharing strategy (team.strategies)
+    digest_every: int = DIGEST_EVERY  # its digest period (targeted only)
     tags: dict = field(default_factory=dict)
 
     def config(self) -> TeamConfig:
         return TeamConfig(team=tuple(self.team), period=self.period, blind=self.blind, seed=self.seed,
-                          rounds=self.rounds, gng=gng_params(self.frame_skip), events=tuple(self.events))
+                          rounds=self.rounds, gng=gng_params(self.frame_skip), events=tuple(self.events),
+                          strategy=self.strategy, digest_every=self.digest_every)
 
     def options(self) -> RunOptions:
         return RunOptions(figures=self.figures, instrument=self.instrument, log_messages=self.log_messages,
@@ -89,6 +94,10 @@ class RunSpec:
                 d.pop(key)
         if not self.central:
             d.pop("central")
+        if self.strategy == DEFAULT_STRATEGY:  # nor one of the paper's random cluster
+            d.pop("strategy")
+        if not getattr(STRATEGIES.get(self.strategy), "uses_digests", False):
+            d.pop("digest_every")
         return d
 
 
