@@ -1,4 +1,4 @@
-"""``sweep``, ``reproduce`` and ``demo``: the paper's section 4, resumable."""
+"""``sweep``, ``reproduce``, ``strategies`` and ``demo``: the paper's section 4 and past it, resumable."""
 
 from __future__ import annotations
 
@@ -10,10 +10,12 @@ from pathlib import Path
 from sim.dataset import open_dataset
 from team.commands.learn import add_event_options, add_query_options, add_strategy_options, events_of, strategy_of
 from team.commands.options import add_quiet, int_list, positive
-from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce
+from team.experiments.compare import CompareScale, compare_strategies
 from team.experiments.queries import QuerySet
+from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce
 from team.experiments.sweep import (check_dataset_fits, curves, grid_specs, prepare_out, run_specs, team_of,
                                     write_tables)
+from team.strategies import STRATEGIES
 
 DEFAULT_JOBS = os.cpu_count() or 1
 
@@ -56,6 +58,17 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_strategies(args) -> int:
+    start = time.perf_counter()
+    scale = CompareScale(strategies=tuple(args.strategies.split(",")) if args.strategies else CompareScale().strategies,
+                         teams=tuple(args.teams), periods=tuple(args.periods), seeds=args.seeds,
+                         datasets=args.datasets)
+    out = compare_strategies(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet)
+    print(f"strategies compared in {time.perf_counter() - start:.0f} s: {out / 'strategies_report.md'}, "
+          f"{out / 'strategies.png'}, {out / 'strategies_cells.csv'}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     start = time.perf_counter()
     out = reproduce(Path(args.out), DEMO_SCALE, jobs=args.jobs, progress=not args.quiet, name="demo")
@@ -95,6 +108,20 @@ def add_commands(sub) -> None:
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
     add_quiet(p)
     p.set_defaults(func=cmd_reproduce, paths=("out",))
+
+    p = sub.add_parser("strategies", help="every sharing strategy on the paper's grid, with queries and a death")
+    p.add_argument("--out", required=True)
+    p.add_argument("--strategies", default=None, metavar="A,B,...",
+                   help=f"strategies to compare, random among them (default all: {', '.join(STRATEGIES)})")
+    p.add_argument("--teams", type=int_list("--teams"), default=list(PAPER_TEAMS), help="team sizes (default 2,3,4,5)")
+    p.add_argument("--periods", type=int_list("--periods"), default=list(PAPER_PERIODS),
+                   help="periods (default 5,15,...,55)")
+    p.add_argument("--seeds", type=positive("--seeds"), default=2, help="learning seeds per cell (default 2)")
+    p.add_argument("--datasets", type=positive("--datasets"), default=2,
+                   help="training datasets, each with a held-out query dataset (default 2)")
+    p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
+    add_quiet(p)
+    p.set_defaults(func=cmd_strategies, paths=("out",))
 
     p = sub.add_parser("demo", help="the reproduce pipeline at a small scale (a few minutes)")
     p.add_argument("--out", required=True)

@@ -101,9 +101,15 @@ def ensure_dataset(path: Path, frames: int, seed: int = 0, progress: bool = True
 
 def dataset_dirs(scale: Scale) -> list[dict]:
     """Per training dataset: its directory names and seed."""
+    return training_dirs(scale.datasets, scale.dataset_seed)
+
+
+def training_dirs(count: int, first_seed: int = 0) -> list[dict]:
+    """Per training dataset k (seed ``first_seed`` + k): its directory, its query
+    dataset's and its one-pass twin's, and their seeds."""
     out = []
-    for k in range(scale.datasets):
-        seed = scale.dataset_seed + k
+    for k in range(count):
+        seed = first_seed + k
         out.append({"index": k, "seed": seed, "train": "dataset" if k == 0 else f"dataset_d{k}",
                     "queries": f"queries_d{k}", "query_seed": QUERY_SEED_OFFSET + seed, "one_pass": f"one_pass_d{k}"})
     return out

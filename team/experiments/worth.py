@@ -42,10 +42,10 @@ def _mean(values) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-def _robot_measures(robots: dict, own_area: dict) -> tuple[float, float]:
-    unseen = [_mean(v for a, v in m["recognition"].items() if a != own_area[name]) for name, m in robots.items()
-              if len(m["recognition"]) > 1]
-    own = [m["recognition"][own_area[name]] for name, m in robots.items() if own_area[name] in m["recognition"]]
+def _robot_measures(robots: dict, own_area: dict, key: str = "recognition") -> tuple[float, float]:
+    unseen = [_mean(v for a, v in m[key].items() if a != own_area[name]) for name, m in robots.items()
+              if len(m[key]) > 1]
+    own = [m[key][own_area[name]] for name, m in robots.items() if own_area[name] in m[key]]
     return 100 * _mean(unseen), 100 * _mean(own)
 
 
@@ -55,6 +55,7 @@ def run_measures(result: dict) -> dict:
     own_area = {r["name"]: r["area"] for r in result["robots"]}
     out = {}
     out["unseen"], out["own"] = _robot_measures(q["robots"], own_area)
+    out["unseen_place"], out["own_place"] = _robot_measures(q["robots"], own_area, "place_recall")
     out["team"] = 100 * _mean(q["team"]["recognition"].values())
     out["team_place"] = 100 * _mean(q["team"]["place_recall"].values())
     out["team_rms"] = _mean(q["team"]["rms"].values())
