@@ -369,7 +369,9 @@ def _join_section(nb) -> list[str]:
         return []
     L = ["### A late joiner\n"]
     j0 = nb["joins"][0]
-    L.append(f"{j0['robot']} joins at round {j0['round']} from two noise nodes; rounds until it first recognises at "
+    joiners = _and(sorted({f"{r['robot']} in a team of {r['team_size']}" for r in nb["joins"]}))
+    L.append(f"The last robot of the team ({joiners}) joins at round {j0['round']} from two noise nodes; rounds "
+             f"until it first recognises at "
              f"least {j0['threshold']:.0%} of a teammate's area's queries (the queries are asked every "
              f"{j0['resolution']} rounds, so that is the resolution):\n")
     L.append("| team | period | areas learned (of area x sample pairs) | median rounds |")
