@@ -271,7 +271,8 @@ def render_compare(nb: dict) -> str:
 
 # ------------------------------------------------------------------ files
 
-_PANELS = ("unseen_place", "team_place", "kbps", "place_per_kb")
+_PANELS = {"unseen_place": "unseen areas:\nplace recall@1 (%)", "team_place": "team:\nplace recall@1 (%)",
+           "kbps": "kB/s sent\nper robot", "place_per_kb": "unseen place recall\nper kB/s"}
 
 
 def plot_compare(nb: dict, path: Path) -> str:
@@ -295,7 +296,7 @@ def plot_compare(nb: dict, path: Path) -> str:
             if row == 0:
                 ax.set_title(f"team of {n}")
             if col == 0:
-                ax.set_ylabel(nb["measures"][key].replace(" per ", "\nper "))
+                ax.set_ylabel(_PANELS[key])
             if row == len(_PANELS) - 1:
                 ax.set_xlabel("sharing period")
     handles, labels = axes[1][0].get_legend_handles_labels()
