@@ -77,6 +77,7 @@ def cmd_demo(args) -> int:
     print(f"  {out / 'figure5.png'}            share % against sharing period (paper's Figure 5)")
     print(f"  {out / 'dataset' / 'contact_sheet.png'}  what the five cameras see")
     print(f"  {out / 'runs' / 'figures_n5_p15'}/robot3_memory.png  a memory graph (paper's Figure 1)")
+    print(f"  {out / 'worth_vs_period.png'}      what sharing is worth: held-out queries against period")
     return 0
 
 
