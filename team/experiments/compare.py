@@ -27,7 +27,7 @@ import numpy as np
 
 from common.files import write_csv, write_json, write_text
 from team.experiments.plots import plt, save_atomic
-from team.experiments.report import LEVEL, _and, _fmt
+from team.experiments.report import LEVEL, _and, _fmt, _jsonable
 from team.experiments.reproduce import PAPER_PERIODS, PAPER_TEAMS, ensure_dataset, training_dirs
 from team.experiments.stats import bounded_mean_ci
 from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
@@ -339,15 +339,3 @@ def compare_strategies(out: Path, scale: CompareScale, jobs: int = 2, progress: 
     write_text(out / "strategies_report.md", render_compare(nb))
     write_json(out / "timings.json", {k: round(v, 2) for k, v in timings.items()}, sort_keys=False)
     return out
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x

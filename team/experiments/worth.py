@@ -74,20 +74,11 @@ def run_measures(result: dict) -> dict:
 
 
 def measure_curves(results: dict, specs, key: str) -> dict:
-    """{team size: (periods [P], values [samples, P])} of one run measure; a sample is a
-    learning seed on one dataset."""
-    table = {}
-    for spec in specs:
-        m = run_measures(results[spec.name])
-        if key in m:
-            table.setdefault(len(spec.team), {}).setdefault(spec.period, {})[
-                (spec.tags.get("dataset", 0), spec.seed)] = m[key]
-    out = {}
-    for n, by_period in sorted(table.items()):
-        periods = sorted(by_period)
-        samples = sorted(by_period[periods[0]])
-        out[n] = (np.array(periods, dtype=float), np.array([[by_period[p][s] for p in periods] for s in samples]))
-    return out
+    """{team size: (periods [P], values [samples, P])} of one run measure, as
+    :func:`team.experiments.sweep.curves` gives for a result key; runs without the measure
+    (a central-memory measure of a run without one) are left out."""
+    measures = {s.name: run_measures(results[s.name]) for s in specs}
+    return curves(measures, [s for s in specs if key in measures[s.name]], key)
 
 
 # ------------------------------------------------------------------ numbers
