@@ -64,3 +64,14 @@ def small_dataset(tmp_path_factory):
     out = tmp_path_factory.mktemp("datasets") / "seed3_200"
     record(SimConfig(seed=3, frames=200), out, previews=False, progress=False)
     return open_dataset(out)
+
+
+@pytest.fixture(scope="session")
+def query_dataset(tmp_path_factory):
+    """Held-out queries for runs on small_dataset: the same places seen anew, another seed, robots 1-3."""
+    from sim.config import SimConfig
+    from sim.dataset import open_dataset, record
+
+    out = tmp_path_factory.mktemp("datasets") / "queries_seed8"
+    record(SimConfig(seed=8, frames=200, robots=(1, 2, 3)), out, previews=False, progress=False)
+    return open_dataset(out)

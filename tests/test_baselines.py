@@ -14,16 +14,6 @@ from team.experiments.run import load_result
 
 
 @pytest.fixture(scope="module")
-def query_dataset(tmp_path_factory):
-    from sim.config import SimConfig
-    from sim.dataset import open_dataset, record
-
-    out = tmp_path_factory.mktemp("datasets") / "queries_seed9"
-    record(SimConfig(seed=9, frames=150, robots=(1, 2, 3)), out, previews=False, progress=False)
-    return open_dataset(out)
-
-
-@pytest.fixture(scope="module")
 def baseline_run(small_dataset, query_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "baselines"
     res = run_cli("learn", small_dataset.path, "--team", "1,2,3", "--period", 4, "--rounds", 200, "--seed", 2,

@@ -12,17 +12,6 @@ from sim.config import ROBOT_AREAS
 
 
 @pytest.fixture(scope="module")
-def query_dataset(tmp_path_factory):
-    """The same places seen anew: another seed, robots 1-3."""
-    from sim.config import SimConfig
-    from sim.dataset import open_dataset, record
-
-    out = tmp_path_factory.mktemp("datasets") / "queries_seed8"
-    record(SimConfig(seed=8, frames=200, robots=(1, 2, 3)), out, previews=False, progress=False)
-    return open_dataset(out)
-
-
-@pytest.fixture(scope="module")
 def queried_run(small_dataset, query_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "queried"
     res = run_cli("learn", small_dataset.path, "--team", "1,2,3", "--period", 5, "--rounds", 200, "--seed", 1,
