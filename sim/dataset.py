@@ -9,7 +9,9 @@ Layout of a dataset directory (DESIGN.md, "File formats"):
 - ``robot<i>.npz``: ``frames`` uint8 [N, *PREPROCESSED_SHAPE], ``poses`` float64 [N, 3]
   (x, y, yaw), ``t`` float64 [N]; written with fixed zip timestamps so equal data gives
   equal bytes;
-- ``robot<i>.mp4`` previews at render size, ``contact_sheet.png``, ``map.png``.
+- ``robot<i>.mp4`` previews at render size (H.264 when PyAV's libx264 is there, else mp4v;
+  the manifest's ``previews`` block says which: :mod:`sim.video`), ``contact_sheet.png``,
+  ``map.png``. Previews are not data: ``verify`` compares the npz files only.
 
 A dataset is written into a hidden ``.<name>.partial-<pid>`` directory beside ``--out``
 (``common.files.StagedDirectory``) and renamed into place only when complete, so an
@@ -54,6 +56,8 @@ MAX_MANIFEST_BYTES = 1 << 20
 
 MANIFEST_KEYS = ("format", "format_version", "seed", "frames", "fps", "render_size", "frame_shape", "robots",
                  "versions", "gl", "config")
+MANIFEST_OPTIONAL_KEYS = ("previews",)  # the codec that wrote the previews (sim.video), when they were written
+PREVIEW_KEYS = ("codec", "container", "pix_fmt", "faststart", "encoder")
 ROBOT_ENTRY_KEYS = ("id", "area", "file", "sha256", "frames_sha256", "preview")
 # The files a dataset directory may hold: --force replaces a directory of these only.
 DATASET_FILE = re.compile(r"^(manifest\.json|contact_sheet\.png|map\.png|robot\d+\.(npz|mp4))$")
@@ -163,7 +167,7 @@ def disk_needed(config: SimConfig, previews: bool) -> tuple[int, int]:
     """(bytes per frame, fixed bytes) of a dataset on disk."""
     n = len(config.robots)
     per_frame = n * (FRAME_BYTES + POSE_BYTES)
-    if previews:  # mp4v previews: about a tenth of a byte per pixel per frame
+    if previews:  # previews: at most about a tenth of a byte per pixel per frame (H.264 about half that)
         per_frame += n * config.camera.width * config.camera.height // 10
     return per_frame, n * NPZ_OVERHEAD + PICTURES_BYTES
 
@@ -227,11 +231,12 @@ def _record_robots(config_dict: dict, robot_ids, out_dir: str, previews: bool, r
     thumbs_at = set(thumb_indices(n))
     thumbs = {r: [] for r in robot_ids}
     writers = {}
-    if previews:
-        fourcc = cv2.VideoWriter_fourcc(*"mp4v")
+    if previews:  # the codec ("h264" or "mp4v"), chosen once by record() (sim.video)
+        from sim.video import open_preview
+
         for r in robot_ids:
-            writers[r] = cv2.VideoWriter(str(Path(out_dir) / f"robot{r}.mp4"), fourcc, config.fps,
-                                         (config.camera.width, config.camera.height))
+            writers[r] = open_preview(Path(out_dir) / f"robot{r}.mp4", config.fps,
+                                      (config.camera.width, config.camera.height), previews)
     try:
         for k, tick in enumerate(sim.frames(n)):
             times[k] = tick[0].t
@@ -241,7 +246,7 @@ def _record_robots(config_dict: dict, robot_ids, out_dir: str, previews: bool, r
                     continue
                 frames[f.robot][k] = preprocess(f.rgb)
                 if previews:
-                    writers[f.robot].write(cv2.cvtColor(f.rgb, cv2.COLOR_RGB2BGR))
+                    writers[f.robot].write(f.rgb)
                 if k in thumbs_at:
                     thumbs[f.robot].append((k, f.t, f.rgb))
             if (k + 1) % 25 == 0 or k + 1 == n:
@@ -291,18 +296,23 @@ def split_robots(robots, jobs: int) -> list[tuple]:
     return [tuple(robots[i::jobs]) for i in range(jobs) if robots[i::jobs]]
 
 
-def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews: bool = True,
+def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews: bool | str = True,
              progress: bool = True, desc: str = "patrol") -> dict:
     """Record ``config``'s patrol into ``out_dir`` (an existing, empty directory).
 
     Returns the merged worker results. With ``jobs`` > 1 the cameras are split over that
-    many processes; frames are identical whatever the split.
+    many processes; frames are identical whatever the split. ``previews`` is False, a
+    preview codec (``"h264"``, ``"mp4v"``: :mod:`sim.video`) or True for the best one here.
     """
     from tqdm import tqdm
 
     from sim.gl import setup_gl
 
     config.validate()
+    if previews is True:
+        from sim.video import preview_codec
+
+        previews = preview_codec(config.camera.width, config.camera.height)[0]
     robots = list(config.robots)
     jobs = _resolve_jobs(jobs, len(robots))
     setup_gl(config.camera.gl)  # before this process (or a worker) imports mujoco
@@ -406,16 +416,23 @@ def record(config: SimConfig, out: Path, jobs: int | None = None, force: bool = 
         lap_speeds(config)  # a schedule beyond the wheels: one line naming --laps, before any work
     jobs = _resolve_jobs(jobs, len(config.robots))
     state = check_out(out, force)
+    codec = False
+    if previews:
+        from sim.video import preview_codec
+
+        codec, why_not = preview_codec(config.camera.width, config.camera.height)
+        if why_not:
+            print(f"previews: writing mp4v (MPEG-4 Part 2, which browsers do not play) instead of H.264: {why_not}")
     out = Path(out)
     _check_memory(config, jobs, f"--frames {config.frames}", "record fewer --frames or fewer --robots")
     _check_disk(config, previews, out.absolute().parent, f"--frames {config.frames} into --out {out}",
                 "record fewer --frames or choose an --out on a larger disk")
     try:
         with files.StagedDirectory(out, replace=(state == "own")) as tmp:
-            result = generate(config, tmp, jobs=jobs, previews=previews, progress=progress, desc=f"dataset {out.name}")
+            result = generate(config, tmp, jobs=jobs, previews=codec, progress=progress, desc=f"dataset {out.name}")
             write_sheet(tmp / "contact_sheet.png", config, result["thumbs"])
             write_map(tmp / "map.png", config, result["poses"])
-            files.write_json(tmp / MANIFEST, make_manifest(config, tmp, result), indent=2)
+            files.write_json(tmp / MANIFEST, make_manifest(config, tmp, result, codec), indent=2)
     except OSError as exc:
         if exc.errno == errno.ENOSPC:
             raise DatasetError(f"the disk of --out {out} is full (no space left on device): nothing was kept; "
@@ -424,7 +441,9 @@ def record(config: SimConfig, out: Path, jobs: int | None = None, force: bool = 
     return out
 
 
-def make_manifest(config: SimConfig, directory: Path, result: dict) -> dict:
+def make_manifest(config: SimConfig, directory: Path, result: dict, codec: str | bool = False) -> dict:
+    """The manifest; with previews written (``codec``), its ``previews`` block says which codec
+    wrote them (without previews the manifest is the one it always was)."""
     robots = []
     for r in config.robots:
         path = Path(directory) / f"robot{r}.npz"
@@ -444,7 +463,14 @@ def make_manifest(config: SimConfig, directory: Path, result: dict) -> dict:
         "versions": versions(),
         "gl": {"backend": result["gl"], "renderer": result["renderer"]},
         "config": config.to_dict(),
+        **({"previews": _previews_block(codec)} if codec else {}),
     }
+
+
+def _previews_block(codec: str) -> dict:
+    from sim.video import describe_codec
+
+    return describe_codec(codec)
 
 
 # ------------------------------------------------------------------ reading
@@ -475,7 +501,12 @@ def validate_manifest(manifest) -> SimConfig:
                           f"version {FORMAT_VERSION} (a whole number)")
     if version != FORMAT_VERSION:
         raise DatasetError(f"it is dataset format version {version}, this program reads version {FORMAT_VERSION}")
-    require_keys(m, "", MANIFEST_KEYS)
+    require_keys(m, "", MANIFEST_KEYS, MANIFEST_OPTIONAL_KEYS)
+    if "previews" in m:
+        previews = require_object(m["previews"], "previews")
+        require_keys(previews, "previews", PREVIEW_KEYS)
+        if require_str(previews["codec"], "previews.codec") not in ("h264", "mp4v"):
+            raise SchemaError(f"previews.codec is {previews['codec']!r}, expected 'h264' or 'mp4v'")
     require_int(m["seed"], "seed", minimum=0)
     require_int(m["frames"], "frames", minimum=1)
     require_number(m["fps"], "fps")
