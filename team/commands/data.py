@@ -45,6 +45,21 @@ def cmd_verify(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    import os
+    import time
+
+    from team.experiments.export import export
+
+    start = time.perf_counter()
+    kind, counts = export(args.source, args.mcap, previews=args.previews, force=args.force, progress=not args.quiet)
+    size = os.path.getsize(args.mcap)
+    topics = ", ".join(f"{t} {n}" for t, n in sorted(counts.items()))
+    print(f"{kind} {args.source} exported to {args.mcap}: {sum(counts.values())} messages, {size / 2**20:.1f} MiB "
+          f"in {time.perf_counter() - start:.1f} s ({topics}); open it in Foxglove (File > Open local file)")
+    return 0
+
+
 def add_sim_options(p, frames_default=2500):
     p.add_argument("--seed", type=whole("--seed", 0), default=0, help="run seed: derives every random stream (default 0)")
     p.add_argument("--frames", type=positive("--frames"), default=frames_default,
@@ -74,3 +89,12 @@ def add_commands(sub) -> None:
     p.add_argument("--jobs", type=positive("--jobs"), default=None)
     add_quiet(p)
     p.set_defaults(func=cmd_verify, paths=("dir",))
+
+    p = sub.add_parser("export", help="write a dataset or a run directory as an MCAP file for Foxglove")
+    p.add_argument("source", help="a dataset directory (robot-team dataset) or a run directory (robot-team learn)")
+    p.add_argument("--mcap", required=True, help="the MCAP file to write")
+    p.add_argument("--previews", action="store_true",
+                   help="a dataset's render-size RGB too, decoded from its preview videos")
+    p.add_argument("--force", action="store_true", help="replace an existing --mcap file")
+    add_quiet(p)
+    p.set_defaults(func=cmd_export, paths=("source", "mcap"))

@@ -45,6 +45,36 @@ class ShareTrace(TeamObserver):
         return float(values[keep].mean()) if keep.any() else float(values[-1])
 
 
+class CompositionTrace(TeamObserver):
+    """Each robot's memory composition (nodes by dominant provenance source) at the rounds
+    :class:`ShareTrace` samples; kept with the message log (``--log-messages``), for the
+    MCAP export's ``/robot<i>/memory``."""
+
+    def __init__(self, config: TeamConfig, every: int = 10):
+        self.every = every
+        self.rounds = config.rounds
+        self.robots = [source_name(r) for r in config.members]
+        self.sources = None
+        self.round = []
+        self.counts = []  # per sample: [robots, sources] int64
+
+    def after_round(self, team: Team) -> None:
+        if team.round % self.every and team.round != self.rounds:
+            return
+        if self.sources is None:
+            self.sources = list(team.robots[0].sources)
+        by_name = {robot.name: robot.composition() for robot in team.robots}
+        self.round.append(team.round)
+        self.counts.append([[by_name[n].get(s, 0) for s in self.sources] for n in self.robots])
+
+    def arrays(self) -> dict:
+        k = len(self.sources or [])
+        return {"trace_round": np.asarray(self.round, dtype=np.int64),
+                "composition": np.asarray(self.counts, dtype=np.int64).reshape(len(self.round), len(self.robots), k),
+                "composition_robots": np.asarray(self.robots, dtype="U16"),
+                "composition_sources": np.asarray(self.sources or [], dtype="U16")}
+
+
 class MessageLog(TeamObserver):
     """Every keyframe message sent (broadcast or addressed), in the order sent."""
 

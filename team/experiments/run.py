@@ -36,7 +36,7 @@ from memory import NOISE_SOURCE, draw_memory, load_memory_arrays
 from sim.config import ROBOT_AREAS
 from team.experiments.baselines import CENTRAL, CentralMemory, NoSharing
 from team.experiments.figures import keyframe_montage
-from team.experiments.observers import FLOW_KEYS, Bandwidth, ForeignFlows, MessageLog, ShareTrace
+from team.experiments.observers import FLOW_KEYS, Bandwidth, CompositionTrace, ForeignFlows, MessageLog, ShareTrace
 from team.experiments.plots import plot_series
 from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, event_measures, measure, memory_measures
 from team.team import Team, TeamConfig, team_shares
@@ -163,11 +163,12 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     observers = [trace, bandwidth]
     flows = ForeignFlows(config) if options.instrument else None
     log = MessageLog() if options.log_messages else None
+    composition = CompositionTrace(config, options.trace_every) if options.log_messages else None
     query_trace = (QueryTrace(queries, query_every, [r for r, _, _ in config.events]) if queries is not None
                    else None)
     no_sharing = NoSharing(config) if queries is not None else None
     central = CentralMemory(config) if options.central else None
-    observers += [o for o in (flows, log, query_trace, no_sharing, central) if o is not None]
+    observers += [o for o in (flows, log, composition, query_trace, no_sharing, central) if o is not None]
     team = Team(config, observers=observers)
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
     reference = AppearanceReference(source.recorded())  # built once, used for every robot
@@ -215,7 +216,7 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
                 summary["dynamics"] = dict(flows.counts[summary["name"]])
     with StagedDirectory(out, replace=replace or owned) as tmp:
         if log is not None:
-            write_messages(tmp / "messages.npz", log.messages)
+            write_messages(tmp / "messages.npz", log.messages, composition)
         for robot in team.robots:
             robot.memory.save(tmp / f"{robot.name}_memory.npz", own=robot.own)
         if no_sharing is not None:
@@ -230,11 +231,14 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     return result
 
 
-def write_messages(path: Path, messages) -> None:
+def write_messages(path: Path, messages, composition=None) -> None:
     """Every keyframe message of a run as plain arrays: sender, round, image, provenance,
     the strategy that chose it and its recipients (comma-separated names; "" for a
-    broadcast to every teammate)."""
-    write_npz(path, {
+    broadcast to every teammate); with ``composition`` (a :class:`CompositionTrace`), each
+    robot's nodes by dominant source at every traced round (``trace_round``,
+    ``composition`` [samples, robots, sources], ``composition_robots``,
+    ``composition_sources``)."""
+    write_npz(path, {**(composition.arrays() if composition is not None else {}),
         "sender": np.array([m.sender for m in messages], dtype="U16"),
         "round": np.array([m.round for m in messages], dtype=np.int64),
         "image": np.array([m.vector() for m in messages], dtype=np.float32).reshape(len(messages), -1),

@@ -1,0 +1,170 @@
+"""MCAP files through the official libraries: written with ``foxglove-sdk``, read with ``mcap``.
+
+Nothing here writes or parses the MCAP container itself. :class:`McapOut` opens a
+``foxglove.open_mcap`` writer on its own ``foxglove.Context`` (so two exports in one
+process never share channels), into a hidden temporary file beside the target that is
+renamed over it only when complete (``common.files``' rule: nothing half-written looks
+complete). :func:`check_mcap_path` turns an unwritable ``--mcap`` into one line.
+
+Reading: :func:`protobuf_decoder` builds the message class of a protobuf schema from the
+``FileDescriptorSet`` the schema record carries (``google.protobuf``, which the SDK's
+schemas are written in), so a ``foxglove.RawImage`` read back is decoded by protobuf, not
+by hand.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+from common.errors import InputError, OutputError
+
+NS = 1_000_000_000
+
+
+def ns(t: float) -> int:
+    """Seconds (a dataset's time) as the integer nanoseconds MCAP log times are."""
+    return int(round(float(t) * NS))
+
+
+def timestamp(t: float):
+    from foxglove.messages import Timestamp
+
+    n = ns(t)
+    return Timestamp(sec=n // NS, nsec=n % NS)
+
+
+def yaw_quaternion(yaw: float):
+    from foxglove.messages import Quaternion
+
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+
+
+def check_mcap_path(path, force: bool = False) -> Path:
+    """``--mcap FILE`` checked before any work: its directory exists and is writable, it is
+    not a directory, and an existing file is replaced only with ``force``."""
+    p = Path(path)
+    if not p.name or p.name in (".", ".."):
+        raise OutputError(f"--mcap {path} is not a file name: give a file such as out/recording.mcap")
+    if p.is_dir():
+        raise OutputError(f"--mcap {p} is a directory: give a file name such as {p / 'recording.mcap'}")
+    if os.path.lexists(p):
+        if not p.is_file():
+            raise OutputError(f"--mcap {p} exists and is not a regular file: it is left untouched; choose another")
+        if not force:
+            raise OutputError(f"--mcap {p} exists: pass --force to replace it, or choose another file")
+    parent = p.absolute().parent
+    if not parent.is_dir():
+        what = "is not a directory" if parent.exists() else "does not exist"
+        raise OutputError(f"--mcap {p}: {parent} {what}: give a file in an existing directory")
+    probe = parent / f".{p.name}.{os.getpid()}.probe"
+    try:  # the one reliable test (root passes os.access, /proc refuses anyway): create a file there
+        with open(probe, "xb"):
+            pass
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"--mcap {p} is not writable ({exc.strerror} in {parent}): choose another place") from None
+    return p
+
+
+class McapOut:
+    """A foxglove-sdk MCAP writer on its own context; ``commit()`` renames it into place."""
+
+    def __init__(self, path: Path):
+        import foxglove
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
+        self.path = Path(path)
+        self.tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self.context = foxglove.Context()
+        options = MCAPWriteOptions(compression=MCAPCompression.Zstd, compression_threads=0)
+        try:
+            self.writer = foxglove.open_mcap(self.tmp, allow_overwrite=True, context=self.context,
+                                             writer_options=options)
+        except OSError as exc:
+            raise OutputError(f"--mcap {self.path} cannot be written ({exc})") from None
+        self.channels = {}
+
+    def channel(self, topic: str, kind):
+        """A typed channel (``foxglove.channels.RawImageChannel`` etc.) on ``topic``, once."""
+        if topic not in self.channels:
+            self.channels[topic] = kind(topic, context=self.context)
+        return self.channels[topic]
+
+    def json_channel(self, topic: str, name: str, properties: dict):
+        """A JSON channel whose messages follow a named JSON schema of ``properties``."""
+        import foxglove
+
+        if topic not in self.channels:
+            schema = foxglove.Schema(name=name, encoding="jsonschema",
+                                     data=json.dumps({"type": "object", "properties": properties}).encode())
+            self.channels[topic] = foxglove.Channel(topic, message_encoding="json", schema=schema,
+                                                    context=self.context)
+        return self.channels[topic]
+
+    def metadata(self, name: str, values: dict) -> None:
+        self.writer.write_metadata(name, {k: str(v) for k, v in values.items()})
+
+    def commit(self) -> Path:
+        self.writer.close()
+        os.replace(self.tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        try:
+            self.writer.close()
+        except Exception:  # noqa: BLE001 - cleaning up after the real error, which propagates
+            pass
+        try:
+            os.unlink(self.tmp)
+        except FileNotFoundError:
+            pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        if exc is None:
+            self.commit()
+        else:
+            self.abort()
+        return False
+
+
+# ------------------------------------------------------------------ reading
+
+
+def protobuf_decoder(schema):
+    """``decode(bytes) -> message`` for an MCAP schema record of encoding ``protobuf`` (its data
+    a serialized ``FileDescriptorSet``, as foxglove-sdk and ROS tooling write it)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    fds = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+    pool = descriptor_pool.DescriptorPool()
+    for fd in fds.file:
+        pool.Add(fd)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+    return cls.FromString
+
+
+class McapReadError(InputError):
+    """An MCAP file that cannot be read, or has no such topic (the message says which)."""
+
+
+def open_reader(path):
+    """(open file, ``mcap.reader`` reader, summary) of an MCAP file; one line when it is not one."""
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    if not path.is_file():
+        raise McapReadError(f"{path} is not a file: give an MCAP file such as recording.mcap#/camera/image_raw")
+    f = open(path, "rb")
+    try:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+    except Exception as exc:  # mcap raises its own errors (InvalidMagic, EndOfFile...) for a non-MCAP file
+        f.close()
+        raise McapReadError(f"{path} is not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+    return f, reader, summary

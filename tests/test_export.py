@@ -1,0 +1,146 @@
+"""robot-team export --mcap: datasets and runs as MCAP (foxglove-sdk), read back with the mcap reader."""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+
+
+def _read(path):
+    """(summary, [(topic, schema name, log_time, data)]) of an MCAP file, through mcap.reader."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        msgs = [(c.topic, s.name if s else None, m.log_time, m.data) for s, c, m in reader.iter_messages()]
+    return summary, msgs
+
+
+def _decoder(summary, topic):
+    from sim.mcapio import protobuf_decoder
+
+    ch = next(c for c in summary.channels.values() if c.topic == topic)
+    return protobuf_decoder(summary.schemas[ch.schema_id])
+
+
+def test_dataset_export_reads_back(tmp_path, small_dataset):
+    from team.experiments.export import export
+
+    out = tmp_path / "ds.mcap"
+    kind, counts = export(small_dataset.path, out, progress=False)
+    assert kind == "dataset"
+    summary, msgs = _read(out)
+    robots, n = small_dataset.robots, small_dataset.frames
+    schema_of = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    expected = {"/tf": "foxglove.FrameTransform", "/campus": "foxglove.SceneUpdate"}
+    for r in robots:
+        expected[f"/robot{r}/camera"] = "foxglove.RawImage"
+        expected[f"/robot{r}/pose"] = "foxglove.PoseInFrame"
+    assert schema_of == expected
+    per_topic = {}
+    for topic, *_ in msgs:
+        per_topic[topic] = per_topic.get(topic, 0) + 1
+    assert per_topic == counts
+    assert sum(per_topic[f"/robot{r}/camera"] for r in robots) == n * len(robots)
+    assert all(per_topic[f"/robot{r}/pose"] == n for r in robots)
+    assert per_topic["/tf"] == n * len(robots) + len(robots) and per_topic["/campus"] == 1
+    times = [t for _, _, t, _ in msgs]
+    assert times == sorted(times)
+    stamps = small_dataset.load(robots[0])["t"]
+    assert {t for topic, _, t, _ in msgs if topic == "/robot1/camera"} == {int(round(s * 1e9)) for s in stamps}
+
+    # One frame, decoded with protobuf from the schema the file carries, is the dataset's byte for byte.
+    k, r = 137, 4
+    decode = _decoder(summary, f"/robot{r}/camera")
+    cams = [(t, d) for topic, _, t, d in msgs if topic == f"/robot{r}/camera"]
+    img = decode(cams[k][1])
+    assert (img.width, img.height, img.encoding, img.step) == (80, 60, "mono8", 80)
+    assert img.data == small_dataset.load(r)["frames"][k].tobytes()
+    assert img.timestamp.seconds * 10**9 + img.timestamp.nanos == cams[k][0]
+    pose = _decoder(summary, f"/robot{r}/pose")([d for topic, _, _, d in msgs if topic == f"/robot{r}/pose"][k])
+    x, y, yaw = small_dataset.load(r)["poses"][k]
+    assert pose.frame_id == "campus" and np.isclose(pose.pose.position.x, x) and np.isclose(pose.pose.position.y, y)
+    assert np.isclose(2 * np.arctan2(pose.pose.orientation.z, pose.pose.orientation.w), yaw)
+    scene = _decoder(summary, "/campus")(next(d for topic, _, _, d in msgs if topic == "/campus"))
+    assert sorted(e.texts[0].text for e in scene.entities) == sorted(
+        ["corridor_a", "corridor_b", "passageway", "car_park", "road"])
+
+
+def test_dataset_export_with_previews_decodes_the_videos(tmp_path):
+    from sim.config import SimConfig
+    from sim.dataset import open_dataset, record
+    from team.experiments.export import export
+
+    record(SimConfig(seed=1, frames=15, robots=(2,)), tmp_path / "ds", jobs=1, progress=False)
+    _, counts = export(tmp_path / "ds", tmp_path / "p.mcap", previews=True, progress=False)
+    assert counts["/robot2/camera/preview"] == 15 and counts["/robot2/camera"] == 15
+    summary, msgs = _read(tmp_path / "p.mcap")
+    decode = _decoder(summary, "/robot2/camera/preview")
+    rgb = decode(next(d for topic, _, _, d in msgs if topic == "/robot2/camera/preview"))
+    assert (rgb.width, rgb.height, rgb.encoding) == (320, 240, "rgb8") and len(rgb.data) == 320 * 240 * 3
+    # The decoded preview, preprocessed, is close to the stored frame (H.264 is lossy).
+    from sim.simulation import preprocess
+
+    grey = preprocess(np.frombuffer(rgb.data, np.uint8).reshape(240, 320, 3))
+    assert np.abs(grey.astype(int) - open_dataset(tmp_path / "ds").load(2)["frames"][0].astype(int)).mean() < 4
+
+
+def test_run_export_has_keyframes_memory_and_share(tmp_path, small_dataset):
+    from team.experiments.export import export
+
+    run = tmp_path / "run"
+    res = run_cli("learn", small_dataset.path, "--team", "1,2,3", "--period", 10, "--rounds", 200,
+                  "--log-messages", "--out", run, "--quiet", timeout=300)
+    assert res.returncode == 0, res.stderr
+    kind, counts = export(run, tmp_path / "run.mcap", progress=False)
+    assert kind == "run"
+    result = json.loads((run / "result.json").read_text())
+    with np.load(run / "messages.npz") as z:
+        sent, images, rounds, composition = len(z["round"]), z["image"], z["round"], z["composition"]
+    summary, msgs = _read(tmp_path / "run.mcap")
+    schema_of = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    assert schema_of == {"/keyframes": "robot_team.Keyframe", "/keyframes/image": "foxglove.RawImage",
+                         "/team/share": "robot_team.TeamShare", "/robot1/memory": "robot_team.Memory",
+                         "/robot2/memory": "robot_team.Memory", "/robot3/memory": "robot_team.Memory"}
+    samples = len(result["trace"]["round"])
+    assert counts == {"/keyframes": sent, "/keyframes/image": sent, "/team/share": samples,
+                      **{f"/robot{r}/memory": samples for r in (1, 2, 3)}}
+    times = [t for _, _, t, _ in msgs]
+    assert times == sorted(times)
+    keyframes = [json.loads(d) for topic, _, _, d in msgs if topic == "/keyframes"]
+    assert [k["round"] for k in keyframes] == sorted(rounds.tolist())
+    assert all(set(k["recipients"]) == {"robot1", "robot2", "robot3"} - {k["sender"]} for k in keyframes)
+    assert all(abs(sum(k["provenance"].values()) - 1) < 1e-6 for k in keyframes)
+    first = _decoder(summary, "/keyframes/image")(next(d for topic, _, _, d in msgs if topic == "/keyframes/image"))
+    assert first.data == np.clip(np.rint(images[0].astype(np.float64) * 255), 0, 255).astype(np.uint8).tobytes()
+    memory = [json.loads(d) for topic, _, _, d in msgs if topic == "/robot2/memory"]
+    assert [m["nodes"] for m in memory] == result["trace"]["robots"]["robot2"]["nodes"]
+    assert all(sum(m["composition"].values()) == m["nodes"] for m in memory)
+    assert [m["composition"]["robot2"] for m in memory] == composition[:, 1, 1].tolist()  # robot2 is source 1
+    share = [json.loads(d)["team_share_percent"] for topic, _, _, d in msgs if topic == "/team/share"]
+    assert share == result["trace"]["team_share_percent"]
+
+
+def test_export_bad_input_gets_one_line(tmp_path, small_dataset, capsys):
+    from team.cli import main
+
+    res = run_cli("export", tmp_path, "--mcap", tmp_path / "x.mcap")  # the real command line, once
+    assert res.returncode == 2 and "neither a dataset" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+    def one_line(*argv):
+        code = main([str(a) for a in argv])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1, err
+        return err[0]
+
+    (tmp_path / "file").write_text("x")
+    for bad in (tmp_path / "file" / "x.mcap", "/proc/x.mcap", tmp_path):
+        assert "--mcap" in one_line("export", small_dataset.path, "--mcap", bad, "--quiet")
+    (tmp_path / "old.mcap").write_bytes(b"keep")
+    assert "--force" in one_line("export", small_dataset.path, "--mcap", tmp_path / "old.mcap", "--quiet")
+    assert (tmp_path / "old.mcap").read_bytes() == b"keep"
+    assert "without --log-messages" not in one_line("export", tmp_path / "file", "--mcap", tmp_path / "y.mcap")
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
