@@ -501,6 +501,11 @@ def validate_manifest(manifest) -> SimConfig:
                           f"version {FORMAT_VERSION} (a whole number)")
     if version != FORMAT_VERSION:
         raise DatasetError(f"it is dataset format version {version}, this program reads version {FORMAT_VERSION}")
+    if "source" in m:
+        if m["source"] != "imported":
+            raise SchemaError(f"source is {describe(m['source'])}: the only source a manifest names is 'imported'")
+        validate_imported(m)
+        return None
     require_keys(m, "", MANIFEST_KEYS, MANIFEST_OPTIONAL_KEYS)
     if "previews" in m:
         previews = require_object(m["previews"], "previews")
@@ -567,6 +572,67 @@ def validate_manifest(manifest) -> SimConfig:
     return config
 
 
+IMPORTED_KEYS = ("format", "format_version", "source", "seed", "frames", "fps", "frame_shape", "robots", "sources",
+                 "versions")
+IMPORTED_ROBOT_KEYS = ("id", "area", "file", "sha256", "frames_sha256")
+IMPORTED_SOURCE_KEYS = ("robot", "area", "name", "path", "topic", "size", "sha256", "frames_read", "fps")
+
+
+def validate_imported(m: dict) -> None:
+    """The manifest of an imported dataset (``sim.importer``): no seed, no config; robots 1..n
+    named by the user's areas, and the sources they came from."""
+    from sim.importer import AREA_NAME, MAX_AREAS
+
+    require_keys(m, "", IMPORTED_KEYS)
+    if m["seed"] is not None:
+        raise SchemaError(f"seed is {describe(m['seed'])}, but an imported dataset has none (null)")
+    require_int(m["frames"], "frames", minimum=1)
+    fps = require_number(m["fps"], "fps")
+    if fps <= 0:
+        raise SchemaError(f"fps must be positive, got {fps}")
+    if require_list(m["frame_shape"], "frame_shape", length=2) != list(PREPROCESSED_SHAPE):
+        raise SchemaError(f"frame_shape is {m['frame_shape']}, this program reads frames of {list(PREPROCESSED_SHAPE)}")
+    for k, v in require_object(m["versions"], "versions").items():
+        require_str(v, f"versions.{k}")
+    entries = require_list(m["robots"], "robots")
+    if not 1 <= len(entries) <= MAX_AREAS:
+        raise SchemaError(f"robots holds {len(entries)} robots: an imported dataset holds 1-{MAX_AREAS}")
+    areas, files_ = [], set()
+    for i, entry in enumerate(entries):
+        where = f"robots[{i}]"
+        require_object(entry, where)
+        require_keys(entry, where, IMPORTED_ROBOT_KEYS)
+        if require_int(entry["id"], f"{where}.id") != i + 1:
+            raise SchemaError(f"{where}.id is {entry['id']}: an imported dataset's robots are 1..n in order")
+        if not AREA_NAME.match(require_str(entry["area"], f"{where}.area")) or entry["area"] in areas:
+            raise SchemaError(f"{where}.area {entry['area']!r} is not a plain area name, or is listed twice")
+        areas.append(entry["area"])
+        name = _safe_name(entry["file"], f"{where}.file", ".npz")
+        if name in files_:
+            raise SchemaError(f"{where}.file {name!r} is the file of two robots")
+        files_.add(name)
+        for key in ("sha256", "frames_sha256"):
+            if not _SHA256.match(require_str(entry[key], f"{where}.{key}")):
+                raise SchemaError(f"{where}.{key} must be 64 lowercase hex digits, got {describe(entry[key])}")
+    sources = require_list(m["sources"], "sources", length=len(entries))
+    for i, src in enumerate(sources):
+        where = f"sources[{i}]"
+        require_object(src, where)
+        require_keys(src, where, IMPORTED_SOURCE_KEYS)
+        if src["robot"] != i + 1 or src["area"] != areas[i]:
+            raise SchemaError(f"{where} is not the source of robots[{i}] (robot {i + 1}, area {areas[i]!r})")
+        for key in ("name", "path"):
+            require_str(src[key], f"{where}.{key}")
+        if src["topic"] is not None:
+            require_str(src["topic"], f"{where}.topic")
+        require_int(src["size"], f"{where}.size", minimum=0)
+        require_int(src["frames_read"], f"{where}.frames_read", minimum=1)
+        if src["fps"] is not None:
+            require_number(src["fps"], f"{where}.fps")
+        if not _SHA256.match(require_str(src["sha256"], f"{where}.sha256")):
+            raise SchemaError(f"{where}.sha256 must be 64 lowercase hex digits, got {describe(src['sha256'])}")
+
+
 @dataclass
 class Dataset:
     path: Path
@@ -588,8 +654,14 @@ class Dataset:
         return int(self.manifest["frames"])
 
     @property
-    def config(self) -> SimConfig:
-        if self._config is None:
+    def imported(self) -> bool:
+        """Whether it was imported from footage (``sim.importer``): no seed, no config, no poses."""
+        return self.manifest.get("source") == "imported"
+
+    @property
+    def config(self) -> SimConfig | None:
+        """The recording's config; None for an imported dataset, which has none."""
+        if self._config is None and not self.imported:
             self._config = validate_manifest(self.manifest)
         return self._config
 
@@ -684,6 +756,8 @@ def verify(path, jobs: int | None = None, progress: bool = True) -> list[str]:
 
     check_jobs(jobs)
     ds = open_dataset(path)
+    if ds.imported:
+        return verify_imported(ds)
     config = ds.config
     problems, present = [], []
     for r in ds.robots:
@@ -730,6 +804,32 @@ def verify(path, jobs: int | None = None, progress: bool = True) -> list[str]:
                 problems.append(f"robot{r}: {stored_path}: poses or times differ from their regeneration")
             elif sha256_file(stored_path) != ds._entry(r)["sha256"]:
                 problems.append(f"robot{r}: {stored_path} differs from its manifest checksum")
+    return problems
+
+
+def verify_imported(ds: Dataset) -> list[str]:
+    """An imported dataset cannot be regenerated: check each robot file against its manifest
+    checksums, and each source still at its recorded path against its size and sha256."""
+    problems = []
+    for entry, src in zip(ds.manifest["robots"], ds.manifest["sources"]):
+        r = entry["id"]
+        try:
+            path = ds.file(r)
+        except DatasetError as exc:
+            problems.append(f"robot{r}: {exc}")
+            continue
+        if sha256_file(path) != entry["sha256"]:
+            problems.append(f"robot{r}: {path} does not match its manifest checksum (corrupt or edited): "
+                            f"import it again with 'robot-team import'")
+            continue
+        frames = ds.load(r, check=False)["frames"]
+        if sha256_array(frames) != entry["frames_sha256"]:
+            problems.append(f"robot{r}: {path}: its frames do not match frames_sha256")
+        source = Path(src["path"])
+        if source.is_file():
+            if source.stat().st_size != src["size"] or sha256_file(source) != src["sha256"]:
+                problems.append(f"robot{r}: the source {source} has changed since it was imported "
+                                f"(size or sha256 differs from the manifest's)")
     return problems
 
 

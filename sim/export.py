@@ -12,7 +12,7 @@ nanoseconds from 0):
   about z); a frame without a pose (an imported dataset's NaN) has none;
 - ``/tf``: ``foxglove.FrameTransform`` ``campus -> robot<i>`` at every posed frame, and once
   ``robot<i> -> robot<i>/camera`` (the mount height, the optical axes: z forward, x right,
-  y down);
+  y down; not for an imported dataset, whose mount is unknown);
 - ``/campus``: one ``foxglove.SceneUpdate`` at the first time: each area's outline (the
   manifest's ``campus.areas[].polygon`` when the manifest has that block, else the area's
   rectangular bounds from ``sim.areas`` and ``sim.world``), its route and its name. An
@@ -127,7 +127,7 @@ def export_dataset(ds, path, previews: bool = False, force: bool = False, progre
     data = {r: ds.load(r) for r in robots}
     times = data[robots[0]]["t"]
     h, w = PREPROCESSED_SHAPE
-    mount = 0.5 if imported else float(ds.config.camera.mount_height)
+    mount = None if imported else float(ds.config.camera.mount_height)  # footage: the mount is unknown
     counts = {}
     streams = {r: _preview_frames(ds, r) for r in robots} if previews else {}
     bar = tqdm(total=ds.frames * len(robots), desc=f"export {ds.path.name}", unit="frame",
@@ -146,7 +146,7 @@ def export_dataset(ds, path, previews: bool = False, force: bool = False, progre
             if not imported:
                 out.channel("/campus", SceneUpdateChannel).log(_campus_update(ds.manifest, t0), log_time=ns(t0))
                 count("/campus")
-            for r in robots:  # the static camera mount, at the first time
+            for r in robots if mount is not None else ():  # the static camera mount, at the first time
                 tf.log(FrameTransform(timestamp=timestamp(t0), parent_frame_id=f"robot{r}",
                                       child_frame_id=f"robot{r}/camera",
                                       translation=Vector3(x=0.0, y=0.0, z=mount),

@@ -37,6 +37,8 @@ class DatasetSource:
         self.fps = float(dataset.manifest["fps"])  # frames per second of simulated time
         self.frames = {r: dataset.load(r)["frames"] for r in robots}
         self.n = dataset.frames
+        # Each robot's area as the dataset names it (the campus's, or an imported dataset's own).
+        self.areas = {e["id"]: e["area"] for e in dataset.manifest["robots"]}
 
     def __call__(self, round_: int) -> dict:
         k = round_ % self.n

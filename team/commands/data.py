@@ -41,7 +41,30 @@ def cmd_verify(args) -> int:
             print(line, file=sys.stderr)
         print(f"verify failed: {len(problems)} robot stream(s) differ from their regeneration", file=sys.stderr)
         return 1
+    from sim.dataset import open_dataset
+
+    ds = open_dataset(Path(args.dir))
+    if ds.imported:
+        found = [s for s in ds.manifest["sources"] if Path(s["path"]).is_file()]
+        missing = [s["path"] for s in ds.manifest["sources"] if not Path(s["path"]).is_file()]
+        print(f"{args.dir} is an imported dataset, which cannot be regenerated (its frames come from footage, not "
+              f"a seed): its {len(ds.robots)} robot file(s) match their checksums, and {len(found)} of "
+              f"{len(ds.manifest['sources'])} source(s) still at their paths match their size and sha256"
+              + (f" (not found, not checked: {', '.join(missing)})" if missing else ""))
+        return 0
     print(f"{args.dir}: every robot's frames are identical to a fresh regeneration from the manifest")
+    return 0
+
+
+def cmd_import(args) -> int:
+    from sim.importer import import_dataset
+
+    manifest = import_dataset(args.area, Path(args.out), fps=args.fps, frames=args.frames, force=args.force,
+                              progress=not args.quiet)
+    areas = ", ".join(f"robot {r['id']} = {r['area']} ({s['name']}{'#' + s['topic'] if s['topic'] else ''}, "
+                      f"{s['frames_read']} frames read)" for r, s in zip(manifest["robots"], manifest["sources"]))
+    print(f"dataset imported to {args.out}: {manifest['frames']} frames at {manifest['fps']:g} fps x "
+          f"{len(manifest['robots'])} robots: {areas}; no poses (place recall is skipped on it)")
     return 0
 
 
@@ -89,6 +112,19 @@ def add_commands(sub) -> None:
     p.add_argument("--jobs", type=positive("--jobs"), default=None)
     add_quiet(p)
     p.set_defaults(func=cmd_verify, paths=("dir",))
+
+    p = sub.add_parser("import", help="make a dataset of your own footage: one robot per --area NAME=SOURCE")
+    p.add_argument("--out", required=True, help="dataset directory to create")
+    p.add_argument("--area", action="append", required=True, metavar="NAME=SOURCE",
+                   help="an area and its footage: a video file (mp4, avi, mkv) or FILE.mcap#/topic of "
+                        "sensor_msgs/Image, CompressedImage or foxglove.RawImage, CompressedImage; repeat per robot")
+    p.add_argument("--fps", type=finite("--fps"), default=None,
+                   help="resample every source to this many frames per second (default: their common rate)")
+    p.add_argument("--frames", type=positive("--frames"), default=None,
+                   help="keep the first N frames of each source (default: all; they must then be as long)")
+    p.add_argument("--force", action="store_true", help="replace an existing dataset at --out (only a dataset)")
+    add_quiet(p)
+    p.set_defaults(func=cmd_import, paths=("out",))
 
     p = sub.add_parser("export", help="write a dataset or a run directory as an MCAP file for Foxglove")
     p.add_argument("source", help="a dataset directory (robot-team dataset) or a run directory (robot-team learn)")

@@ -55,6 +55,8 @@ def _say_queries(q: dict) -> None:
           f"expert rate {pct(q['no_sharing']['expert_rate'])}")
     if "central" in q:
         print(f"central memory: recognition {pct(q['central']['recognition'])}")
+    if "place_recall_skipped" in q:
+        print(q["place_recall_skipped"])
 
 
 def events_of(args) -> tuple:

@@ -81,7 +81,11 @@ class RunMemories:
         return [r for r in self.team.robots if not r.active]
 
     def area(self, robot) -> str | None:
-        return None if robot.blind else ROBOT_AREAS.get(robot.id)
+        """The robot's area as its run recorded it (an imported dataset's own name), else the campus's."""
+        if robot.blind:
+            return None
+        recorded = {r.get("id"): r.get("area") for r in self.result.get("robots", []) if isinstance(r, dict)}
+        return recorded.get(robot.id) or ROBOT_AREAS.get(robot.id)
 
 
 def _rerun_fix(run_dir: Path) -> str:

@@ -77,8 +77,9 @@ def load_run(path: Path) -> tuple[dict, dict | None]:
     return result, messages
 
 
-def _keyframe_image(vector: np.ndarray) -> bytes:
-    return np.clip(np.rint(np.asarray(vector, dtype=np.float64) * 255.0), 0, 255).astype(np.uint8).tobytes()
+def keyframe_images(images: np.ndarray) -> np.ndarray:
+    """float32 keyframes in [0, 1] as uint8 grey images (rounded to the nearest level)."""
+    return np.clip(np.rint(np.asarray(images, dtype=np.float64) * 255.0), 0, 255).astype(np.uint8)
 
 
 def export_run(path, mcap, force: bool = False, progress: bool = True, say=print) -> dict:
@@ -124,6 +125,7 @@ def export_run(path, mcap, force: bool = False, progress: bool = True, say=print
                     msg["composition"] = {s: int(c) for s, c in zip(sources, row)}
     if messages is not None:
         sources = [str(s) for s in messages["sources"]]
+        images = keyframe_images(messages["image"])
         for i in range(len(messages["round"])):
             events.append((int(messages["round"][i]), 0, "/keyframes", i))
     events.sort(key=lambda e: (e[0], e[1]))
@@ -153,7 +155,7 @@ def export_run(path, mcap, force: bool = False, progress: bool = True, say=print
                            "provenance": {s: float(p) for s, p in zip(sources, messages["provenance"][i])}}
                     keyframes.log(msg, log_time=when)
                     image.log(RawImage(timestamp=timestamp(t), frame_id=f"{sender}/camera", width=w, height=h,
-                                       encoding="mono8", step=w, data=_keyframe_image(messages["image"][i])),
+                                       encoding="mono8", step=w, data=images[i].tobytes()),
                               log_time=when)
                     counts["/keyframes"] = counts.get("/keyframes", 0) + 1
                     counts["/keyframes/image"] = counts.get("/keyframes/image", 0) + 1

@@ -47,9 +47,24 @@ class QuerySet:
             raise QueryError(f"the query dataset {ds.path} has no robot {missing[0]} (it has "
                              f"{','.join(map(str, ds.robots))}): record it with every robot of --team")
         if training is not None and (ds.identity == training.identity
-                                     or ds.manifest["seed"] == training.manifest["seed"]):
+                                     or (ds.manifest["seed"] is not None
+                                         and ds.manifest["seed"] == training.manifest["seed"])):
             raise QueryError(f"the query dataset {ds.path} has the training dataset's seed "
                              f"({ds.manifest['seed']}): queries must be held out; record one with another --seed")
+        if training is not None and ds.imported and training.imported:
+            shared = ({s["sha256"] for s in ds.manifest["sources"]}
+                      & {s["sha256"] for s in training.manifest["sources"]})
+            if shared:
+                raise QueryError(f"the query dataset {ds.path} is imported from footage the training dataset was "
+                                 f"imported from too: queries must be held out; import other footage of the areas")
+        if training is not None:
+            mine = {e["id"]: e["area"] for e in ds.manifest["robots"]}
+            theirs = {e["id"]: e["area"] for e in training.manifest["robots"]}
+            other = [r for r in team if mine.get(r) != theirs.get(r)]
+            if other:
+                r = other[0]
+                raise QueryError(f"robot {r} of the query dataset {ds.path} is area {mine.get(r)!r}, but of the "
+                                 f"training dataset {theirs.get(r)!r}: queries must be of the same areas")
         frames, poses, robots = [], [], []
         for r in team:
             data = ds.load(r)
@@ -63,9 +78,12 @@ class QuerySet:
         # query set instead of once per memory per sample.
         self.frames64 = self.frames.astype(np.float64)
         self.poses = np.concatenate(poses)
+        self.posed = bool(np.all(np.isfinite(self.poses)))  # an imported dataset has no poses
         self.robot = np.asarray(robots)
-        self.areas = [ROBOT_AREAS[r] for r in team]
-        self.area = np.asarray([ROBOT_AREAS[r] for r in robots])
+        names = {e["id"]: e["area"] for e in ds.manifest["robots"]}  # the campus's, or imported names
+        self.area_of = {r: names[r] for r in team}
+        self.areas = [names[r] for r in team]
+        self.area = np.asarray([names[r] for r in robots])
         self.truth = np.asarray([source_name(r) for r in robots])  # the source that recognises each query
 
     def record(self) -> dict:
@@ -82,6 +100,7 @@ class NodePlaces:
                        for r, f in training_frames.items()}
         self.sq = {r: np.einsum("ij,ij->i", f, f) for r, f in self.frames.items()}
         self.poses = training_poses
+        self.posed = all(bool(np.all(np.isfinite(p))) for p in training_poses.values())
 
     def of(self, robot) -> np.ndarray:
         mem = robot.memory
@@ -129,7 +148,21 @@ def recognition(team: Team, queries: QuerySet) -> dict:
 def measure(team: Team, queries: QuerySet, places: NodePlaces) -> dict:
     """Recognition, place recall@1 and RMS per living robot and for the team, and the expert rate."""
     return {**queries.record(), **memory_measures(team.living, queries, places),
-            "place_threshold": {"metres": PLACE_METRES, "degrees": PLACE_DEGREES}}
+            "place_threshold": {"metres": PLACE_METRES, "degrees": PLACE_DEGREES},
+            **({} if _posed(queries, places) else {"place_recall_skipped": NO_POSES})}
+
+
+NO_POSES = ("place recall skipped: the training or the query dataset has no poses (imported footage), and "
+            "place recall compares the poses of the query and of the best node's frame; place_recall is null")
+
+
+def _posed(queries: QuerySet, places) -> bool:
+    """Whether place recall can be measured: every query and training frame has a pose."""
+    return queries.posed and (places is None or places.posed)
+
+
+def _place_by_area(values, queries: QuerySet, posed: bool) -> dict:
+    return _by_area(values, queries.area, queries.areas) if posed else {a: None for a in queries.areas}
 
 
 def memory_measures(askers, queries: QuerySet, places: NodePlaces) -> dict:
@@ -142,17 +175,19 @@ def memory_measures(askers, queries: QuerySet, places: NodePlaces) -> dict:
     n = len(queries.frames)
     hit = ans.source == queries.truth[:, None]
     placed = np.zeros_like(hit)
+    posed = _posed(queries, places)
     for j, asker in enumerate(askers):
-        placed[:, j] = hit[:, j] & _placed(places.of(asker)[ans.node[:, j]], queries.poses)
+        if posed:
+            placed[:, j] = hit[:, j] & _placed(places.of(asker)[ans.node[:, j]], queries.poses)
     robots = {}
     for j, name in enumerate(ans.robots):
         robots[name] = {"recognition": _by_area(hit[:, j], queries.area, queries.areas),
-                        "place_recall": _by_area(placed[:, j], queries.area, queries.areas),
+                        "place_recall": _place_by_area(placed[:, j], queries, posed),
                         "rms": _rms_by_area(ans.sq_distance[:, j], queries.area, queries.areas)}
     rows = np.arange(n)
     answer = ans.answer
     team_result = {"recognition": _by_area(hit[rows, answer], queries.area, queries.areas),
-                   "place_recall": _by_area(placed[rows, answer], queries.area, queries.areas),
+                   "place_recall": _place_by_area(placed[rows, answer], queries, posed),
                    "rms": _rms_by_area(ans.sq_distance[rows, answer], queries.area, queries.areas)}
     expert = np.asarray(ans.robots)[answer] == queries.truth
     return {"robots": robots, "team": team_result, "expert_rate": _by_area(expert, queries.area, queries.areas)}
@@ -180,9 +215,10 @@ def raw_frame_bound(training_frames: dict, training_poses: dict, queries: QueryS
         diff = frames[j].astype(np.float64) - x.astype(np.float64)
         d2[k:k + chunk] = np.einsum("ij,ij->i", diff, diff)
     hit = owner[best] == queries.truth
-    placed = hit & _placed(poses[best], queries.poses)
+    posed = queries.posed and bool(np.all(np.isfinite(poses)))
+    placed = hit & _placed(poses[best], queries.poses) if posed else hit
     return {"recognition": _by_area(hit, queries.area, queries.areas),
-            "place_recall": _by_area(placed, queries.area, queries.areas),
+            "place_recall": _place_by_area(placed, queries, posed),
             "rms": _rms_by_area(d2, queries.area, queries.areas), "training_frames": int(len(frames))}
 
 
@@ -220,7 +256,7 @@ def event_measures(trace: list, events, queries: QuerySet) -> dict:
     out = {"deaths": [], "joins": []}
     for rnd, rid, kind in events:
         name = source_name(rid)
-        area = ROBOT_AREAS.get(rid)
+        area = queries.area_of.get(rid, ROBOT_AREAS.get(rid))
         if kind == "kill" and area in queries.areas:
             before = [t for t in trace if t["round"] == rnd and name in t["robots"]]
             own = before[0]["robots"][name][area] if before else None

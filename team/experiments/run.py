@@ -80,12 +80,12 @@ class AppearanceReference:
     """The recorded frames that appearance labels are taken from (every 5th of each robot),
     flattened to float32 once per run, with their areas and squared norms."""
 
-    def __init__(self, recorded: dict):
+    def __init__(self, recorded: dict, area_names: dict = ROBOT_AREAS):
         refs, areas = [], []
         for rid, frames in sorted(recorded.items()):
             sub = np.asarray(frames)[::APPEARANCE_STRIDE]
             refs.append(sub.reshape(len(sub), -1).astype(np.float32) / np.float32(255.0))
-            areas += [ROBOT_AREAS[rid]] * len(sub)
+            areas += [area_names[rid]] * len(sub)
         self.frames = np.vstack(refs)
         self.areas = areas
         self.sq = np.einsum("ij,ij->i", self.frames, self.frames)
@@ -98,13 +98,13 @@ class AppearanceReference:
         return [self.areas[k] for k in nearest], rms
 
 
-def provenance_area(source: str) -> str:
+def provenance_area(source: str, area_names: dict = ROBOT_AREAS) -> str:
     if source == NOISE_SOURCE:
         return NOISE_SOURCE
-    return ROBOT_AREAS[int(source.removeprefix("robot"))]
+    return area_names[int(source.removeprefix("robot"))]
 
 
-def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference) -> dict:
+def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference, area_names: dict = ROBOT_AREAS) -> dict:
     shares = robot.shares()
     mem = robot.memory
     prov = mem.provenance_
@@ -113,7 +113,7 @@ def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference) -> d
     labels, agree, counted = [], 0, 0
     for i in range(shares["nodes"]):
         src = robot.sources[dominant[i]]
-        area = provenance_area(src)
+        area = provenance_area(src, area_names)
         labels.append({"node": i, "provenance": src, "provenance_weight": round(float(prov[i, dominant[i]]), 4),
                        "provenance_area": area, "appearance": appearance[i], "rms_distance": round(float(rms[i]), 4)})
         if src != NOISE_SOURCE:
@@ -122,7 +122,7 @@ def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference) -> d
     return {
         "id": robot.id,
         "name": robot.name,
-        "area": None if robot.blind else ROBOT_AREAS[robot.id],
+        "area": None if robot.blind else area_names[robot.id],
         "blind": robot.blind,
         **shares,
         "share_percent_late": trace.late_mean(trace.trace["robots"][robot.name]["share_percent"]),
@@ -171,8 +171,10 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     observers += [o for o in (flows, log, composition, query_trace, no_sharing, central) if o is not None]
     team = Team(config, observers=observers)
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
-    reference = AppearanceReference(source.recorded())  # built once, used for every robot
-    robots = [robot_summary(r, trace, reference) for r in team.robots]
+    # The areas by robot: the campus's, or an imported dataset's own names (sim.importer).
+    area_names = {**ROBOT_AREAS, **getattr(source, "areas", {})}
+    reference = AppearanceReference(source.recorded(), area_names)  # built once, used for every robot
+    robots = [robot_summary(r, trace, reference, area_names) for r in team.robots]
     sighted = [r for r in robots if not r["blind"]]
     means = team_shares(team.robots)
     result = {
