@@ -10,6 +10,9 @@ Previews: writes the same ``--frames`` RGB frames at 320x240 as H.264 (PyAV libx
 sizes. The frames are a dataset's own preview decoded (DATASET_DIR/robot1.mp4) when given,
 else smooth synthetic scenes panned a pixel per frame (one SeedSequence).
 
+``--record N`` also records a 5-robot N-frame dataset (``sim.dataset.record``, 2 processes)
+with each preview codec, interleaved, best of ``--repeats``: what H.264 adds to a recording.
+
 With DATASET_DIR it also times ``sim.export.export_dataset`` of the whole dataset to MCAP
 (best of ``--repeats``) and prints the file's size.
 """
@@ -52,6 +55,7 @@ def main() -> int:
     ap.add_argument("dataset", nargs="?")
     ap.add_argument("--frames", type=int, default=500)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--record", type=int, default=0, metavar="N", help="also record 5 x N frames with each codec")
     args = ap.parse_args()
     if args.dataset:
         frames = list(read_frames(Path(args.dataset) / "robot1.mp4", limit=args.frames))
@@ -72,6 +76,23 @@ def main() -> int:
         for codec, t in best.items():
             print(f"  {codec}: {1e3 * t / n:.2f} ms/frame ({n / t:.0f} frames/s), {sizes[codec] / n / 1024:.1f} KiB/frame")
         print(f"  H.264 / mp4v: {best['h264'] / best['mp4v']:.2f}x the time, {sizes['h264'] / sizes['mp4v']:.2f}x the size")
+        if args.record:
+            import sim.video
+            from sim.config import SimConfig
+            from sim.dataset import record
+
+            real = sim.video.h264_missing_reason
+            spent = {"h264": float("inf"), "mp4v": float("inf")}
+            for k in range(args.repeats):
+                for codec in spent:
+                    sim.video.h264_missing_reason = real if codec == "h264" else (lambda w, h: "benchmark")
+                    start = time.perf_counter()
+                    record(SimConfig(seed=0, frames=args.record), Path(tmp) / f"rec_{codec}_{k}", jobs=2,
+                           progress=False)
+                    spent[codec] = min(spent[codec], time.perf_counter() - start)
+            sim.video.h264_missing_reason = real
+            print(f"recording 5 x {args.record} frames with previews, best of {args.repeats}: H.264 "
+                  f"{spent['h264']:.1f} s, mp4v {spent['mp4v']:.1f} s ({spent['h264'] / spent['mp4v']:.2f}x)")
         if args.dataset:
             from sim.dataset import open_dataset
             from sim.export import export_dataset

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-H264_PRESET = "veryfast"  # x264's speed/size trade-off: previews are small (320x240) and many
+H264_PRESET = "ultrafast"  # x264's fastest: about mp4v's size, a browser plays it (see bench_previews)
 H264_CRF = "23"           # x264's default quality
 
 
