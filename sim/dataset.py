@@ -20,6 +20,9 @@ runs racing for one ``--out`` only the first is kept. ``--force`` replaces only 
 earlier dataset (``common.files.check_output_dir``), never a directory holding anything
 else. Every file goes through ``common.files``' atomic writer.
 
+A dataset imported from footage (``sim.importer``) has the same robot files, NaN poses, and
+a manifest with ``"source": "imported"``, no seed or config, and its sources' checksums.
+
 Reading (:func:`open_dataset`) checks the manifest's whole schema first
 (:func:`validate_manifest`) and refuses robot files that are not regular files inside the
 dataset directory, so a hostile or damaged dataset gives one line, never a hang.
@@ -484,8 +487,9 @@ def _safe_name(value, where: str, suffix: str) -> str:
     return name
 
 
-def validate_manifest(manifest) -> SimConfig:
-    """Check a manifest's whole schema and its consistency; returns its (strict) config.
+def validate_manifest(manifest) -> SimConfig | None:
+    """Check a manifest's whole schema and its consistency; returns its (strict) config, or
+    None for an imported dataset (``"source": "imported"``, :func:`validate_imported`).
 
     Raises :class:`DatasetError` for another format or version and :class:`SchemaError`
     naming the dotted key (``robots[0].sha256``, ``config.camera.width``) otherwise."""
