@@ -242,3 +242,22 @@ def test_import_bad_input_gets_one_line(tmp_path, videos, capsys):
         RawImageChannel("/camera/image_raw", context=ctx)
     one_line("--area", f"x={tmp_path / 'f.mcap'}#/camera/other", expect="no such topic")
     assert not (tmp_path / "ds").exists() and not list(tmp_path.glob(".ds.*"))
+
+
+@pytest.mark.parametrize("edit, key", [(lambda m: m.update(seed=3), "seed"),
+                                       (lambda m: m.update(source="camera"), "source"),
+                                       (lambda m: m["sources"][0].pop("sha256"), "sources[0].sha256"),
+                                       (lambda m: m["robots"][0].update(id=4), "robots[0].id"),
+                                       (lambda m: m.update(config={}), "config")])
+def test_an_edited_imported_manifest_is_refused_naming_the_key(tmp_path, videos, edit, key):
+    from sim.dataset import DatasetSchemaError, open_dataset
+    from sim.importer import import_dataset
+
+    d, _ = videos
+    out = tmp_path / "ds"
+    import_dataset([f"lab={d / 'lab.mkv'}"], out, progress=False)
+    m = json.loads((out / "manifest.json").read_text())
+    edit(m)
+    (out / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetSchemaError, match=key.replace("[", r"\[").replace("]", r"\]")):
+        open_dataset(out)
