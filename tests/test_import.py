@@ -1,5 +1,6 @@
 """robot-team import: a user's own footage (videos, MCAP image topics) as a dataset."""
 
+import base64
 import json
 import struct
 
@@ -190,13 +191,27 @@ def test_mcap_image_topics_import(tmp_path):
                           data=_cdr_image(1, k * 10**8, "front", bgr, "bgr8"))
         w.finish()
 
+    js = tmp_path / "json.mcap"  # foxglove.RawImage in JSON (bytes as base64), mono8
+    grey = [cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) for f in _footage(8, 30)]
+    with open(js, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("foxglove.RawImage", "jsonschema", b'{"type": "object"}')
+        cid = w.register_channel("/grey", "json", sid)
+        for k in range(30):
+            msg = {"timestamp": {"sec": 5, "nsec": k * 10**8}, "frame_id": "g", "width": W, "height": H,
+                   "encoding": "mono8", "step": W, "data": base64.b64encode(grey[k].tobytes()).decode()}
+            w.add_message(cid, log_time=k, publish_time=k, data=json.dumps(msg).encode())
+        w.finish()
+
     out = tmp_path / "ds"
     import_dataset([f"raw={fox}#/camera/image_raw", f"png={fox}#/camera/compressed",
-                    f"ros={ros}#/front/image_raw"], out, progress=False)
+                    f"ros={ros}#/front/image_raw", f"json={js}#/grey"], out, progress=False)
     ds = open_dataset(out)
     assert ds.frames == 30 and ds.manifest["fps"] == 10
     for r, known in ((1, a), (2, b), (3, c)):  # raw, PNG and CDR are lossless: exact
         assert np.array_equal(ds.load(r)["frames"], _expected(known)), r
+    assert np.array_equal(ds.load(4)["frames"], _expected([cv2.cvtColor(g, cv2.COLOR_GRAY2RGB) for g in grey]))
     assert ds.manifest["sources"][2]["topic"] == "/front/image_raw"
     res = run_cli("learn", out, "--team", "1,2,3", "--period", 5, "--no-figures", "--out", tmp_path / "run",
                   "--quiet")
@@ -207,7 +222,7 @@ def test_mcap_image_topics_import(tmp_path):
     from sim.export import export_dataset
 
     counts = export_dataset(ds, tmp_path / "back.mcap", progress=False)
-    assert counts == {f"/robot{r}/camera": 30 for r in (1, 2, 3)}
+    assert counts == {f"/robot{r}/camera": 30 for r in (1, 2, 3, 4)}
 
 
 def test_import_bad_input_gets_one_line(tmp_path, videos, capsys):

@@ -40,6 +40,14 @@ def test_previews_are_h264_mp4_with_every_frame(tmp_path):
         grey = np.stack([preprocess(f) for f in read_frames(path)])
         diff = np.abs(grey.astype(int) - ds.load(r)["frames"].astype(int))
         assert diff.mean() < 4.0, diff.mean()
+    # The previews imported as footage (robot-team import) are those frames.
+    from sim.importer import import_dataset
+
+    import_dataset([f"a={out / 'robot1.mp4'}", f"b={out / 'robot3.mp4'}"], tmp_path / "imported", progress=False)
+    imported = open_dataset(tmp_path / "imported")
+    assert imported.frames == 30 and imported.manifest["fps"] == 10
+    for k, r in ((1, 1), (2, 3)):
+        assert np.abs(imported.load(k)["frames"].astype(int) - ds.load(r)["frames"].astype(int)).mean() < 4.0
 
 
 def test_without_h264_previews_fall_back_to_mp4v_and_say_so(tmp_path, monkeypatch, capsys):
