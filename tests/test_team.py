@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from memory import load_memory_arrays
+from memory import GNGParams, load_memory_arrays
 from team.messages import KeyframeMessage
 from team.experiments.observers import ForeignFlows
 from team.experiments.run import RunOptions, run_team
@@ -208,3 +208,15 @@ def test_instrumented_run_learns_the_same_and_its_flows_add_up(small_dataset):
         # takeovers, win-backs (own frames and echoes) and births minus deaths.
         net = s["own_taken_over"] - s["foreign_won_back"] - s["foreign_won_back_by_echo"] + s["foreign_net_structural"]
         assert 2 + net == b.share()[0]
+
+
+def test_flows_add_up_when_memories_start_from_data(small_dataset):
+    # start="data": no node wins the first two inputs, they become the start nodes.
+    config = TeamConfig(team=(1, 2), period=3, rounds=60, seed=2, gng=GNGParams(start="data"))
+    flows = ForeignFlows(config)
+    team = Team(config, observers=[flows]).run(DatasetSource(small_dataset, config.team, 60), progress=False)
+    for b in team.robots:
+        s = flows.counts[b.name]
+        assert s["own_inputs"] == 60 and s["keyframe_inputs"] == b.received > 0
+        net = s["own_taken_over"] - s["foreign_won_back"] - s["foreign_won_back_by_echo"] + s["foreign_net_structural"]
+        assert net == b.share()[0]  # no noise start nodes: nothing foreign at the start

@@ -129,8 +129,9 @@ class ForeignFlows(TeamObserver):
         if robot.blind:
             return
         mem = robot.memory
-        _, p_old = mem.winner(x)
-        self._before = (p_old.astype(np.float64), mem.n_skipped_, robot.share()[0])
+        # With start="data" the first two inputs become nodes: no node wins them.
+        p_old = mem.winner(x)[1].astype(np.float64) if mem.n_nodes_ >= 2 else None
+        self._before = (p_old, mem.n_skipped_, robot.share()[0])
 
     def after_input(self, robot, x, q, kind) -> None:
         if robot.blind:
@@ -142,6 +143,9 @@ class ForeignFlows(TeamObserver):
         if mem.n_skipped_ != skipped:
             return
         delta = robot.share()[0] - foreign_before
+        if p_old is None:  # a start node was born from this input
+            s["foreign_net_structural"] += delta
+            return
         own = robot.sources.index(robot.name)
         q = self._own_q[robot.name] if isinstance(q, str) else np.asarray(q, dtype=np.float64)
         p_new = p_old + mem.params.eps_b * (q - p_old)
