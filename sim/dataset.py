@@ -32,7 +32,9 @@ import os
 import queue as queue_mod
 import re
 import shutil
+import signal
 import stat
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -258,7 +260,9 @@ def _record_robots(config_dict: dict, robot_ids, out_dir: str, previews: bool, r
 
 
 def _worker(index, config_dict, robot_ids, out_dir, previews, q):
-    """Entry point of a recording process: results and errors go back through ``q``."""
+    """Entry point of a recording process: results and errors go back through ``q``.
+    Ctrl-C is the parent's to handle (it stops these processes): ignored here."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent = os.getppid()
 
     def report(kind, payload):
@@ -334,8 +338,16 @@ def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews
             groups = split_robots(robots, jobs)
             procs = [ctx.Process(target=_worker, args=(i, config.to_dict(), g, str(out_dir), previews, q), daemon=True)
                      for i, g in enumerate(groups)]
-            for p in procs:
-                p.start()
+            # Started with Ctrl-C ignored, so that one pressed while a process boots (before
+            # _worker ignores it itself) cannot print its traceback; the parent stops them.
+            main = threading.current_thread() is threading.main_thread()
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+            try:
+                for p in procs:
+                    p.start()
+            finally:
+                if main:
+                    signal.signal(signal.SIGINT, previous)
             progress_of = {}
             finished = 0
             try:

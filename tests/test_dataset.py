@@ -110,14 +110,21 @@ def test_interrupted_dataset_is_never_taken_for_complete(tmp_path, sig):
 
     out = tmp_path / "ds"
     # 20,000 frames: minutes of recording, against a wait for its first written frames.
-    proc = popen_cli("dataset", "--out", out, "--frames", 20000, "--quiet")
+    # Two recording processes, in a process group of their own: Ctrl-C at a terminal goes
+    # to the whole group, the recording processes included.
+    proc = popen_cli("dataset", "--out", out, "--frames", 20000, "--jobs", 2, "--quiet", start_new_session=True)
     deadline = time.monotonic() + 300
     while not any(p.stat().st_size > 0 for p in tmp_path.glob(".ds.partial-*/robot*.mp4")):
         assert time.monotonic() < deadline and proc.poll() is None, "the recording never started"
         time.sleep(0.05)
-    proc.send_signal(sig)
-    proc.wait(timeout=60)
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)
+    else:
+        proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode != 0
+    if sig == signal.SIGINT:  # one line from the parent, no recording process's traceback
+        assert "Traceback" not in err.decode() and len(err.decode().strip().splitlines()) == 1, err.decode()
     assert not out.exists()
     with pytest.raises(DatasetError):
         open_dataset(out)
