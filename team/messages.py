@@ -13,6 +13,7 @@ as bytes, and their dominant sources.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 from collections import defaultdict
 from dataclasses import dataclass
@@ -31,6 +32,8 @@ class KeyframeMessage:
     sources: tuple              # the team's source names
     strategy: str = DEFAULT_STRATEGY  # the sharing strategy that chose it (team.strategies)
     recipients: tuple | None = None   # robot names it is addressed to; None: every teammate
+    hops: int = 0               # times relayed (--comms relay=H); 0: from its first sender
+    origin: str | None = None   # a relayed keyframe's first sender (None: the sender)
 
     @classmethod
     def make(cls, sender: str, round_: int, keyframe: np.ndarray, provenance: np.ndarray, sources,
@@ -38,6 +41,18 @@ class KeyframeMessage:
         return cls(sender, int(round_), np.asarray(keyframe, dtype="<f4").tobytes(),
                    tuple(float(p) for p in provenance), tuple(sources), str(strategy),
                    None if recipients is None else tuple(recipients))
+
+    def relayed(self, by: str, round_: int) -> "KeyframeMessage":
+        """This keyframe forwarded by robot ``by`` in ``round_``: one hop more, to the same
+        recipients but ``by`` (every teammate of ``by`` for a broadcast); None when an
+        addressed message has no one left to go to."""
+        recipients = self.recipients
+        if recipients is not None:
+            recipients = tuple(r for r in recipients if r != by)
+            if not recipients:
+                return None
+        return dataclasses.replace(self, sender=by, round=int(round_), recipients=recipients, hops=self.hops + 1,
+                                   origin=self.origin or self.sender)
 
     def vector(self) -> np.ndarray:
         return np.frombuffer(self.image, dtype="<f4").astype(np.float32)
@@ -58,6 +73,9 @@ class KeyframeMessage:
             d["strategy"] = self.strategy
         if self.recipients is not None:
             d["recipients"] = list(self.recipients)
+        if self.hops:  # so does a keyframe that was not relayed
+            d["hops"] = self.hops
+            d["origin"] = self.origin
         return d
 
     def encoded_size(self) -> int:
@@ -75,7 +93,8 @@ class KeyframeMessage:
         recipients = d.get("recipients")
         return cls(str(d["sender"]), int(d["round"]), base64.b64decode(d["image"]),
                    tuple(float(p) for p in d["provenance"]), tuple(d["sources"]),
-                   str(d.get("strategy", DEFAULT_STRATEGY)), None if recipients is None else tuple(recipients))
+                   str(d.get("strategy", DEFAULT_STRATEGY)), None if recipients is None else tuple(recipients),
+                   int(d.get("hops", 0)), d.get("origin"))
 
 
 @dataclass(frozen=True)
@@ -113,14 +132,18 @@ class MemoryDigest:
 
 class KeyframeBus:
     """Synchronous delivery: what is sent in round t is delivered in round t + 1. Carries
-    anything with a ``sender`` and ``recipients`` (keyframe messages, digests)."""
+    anything with a ``sender`` and ``recipients`` (keyframe messages, digests). Records
+    each delivery's fate (``delivered``, or ``dead`` for a recipient not alive in the
+    round of delivery) when ``deliver`` is told who is alive; a link model
+    (``--comms``) is :class:`team.links.LinkedBus`, with the same interface."""
 
     def __init__(self, members):
         self.members = list(members)
         self._pending = []
+        self._fates = []
         self.sent = 0
 
-    def broadcast(self, message) -> None:
+    def broadcast(self, message, parent=None) -> None:
         """Send ``message`` to its recipients (every member but the sender when None)."""
         if message.sender not in self.members:
             raise ValueError(f"unknown sender {message.sender!r}")
@@ -128,18 +151,36 @@ class KeyframeBus:
             unknown = [r for r in message.recipients if r not in self.members or r == message.sender]
             if unknown:
                 raise ValueError(f"{message.sender} addressed {unknown[0]!r}, not a teammate of it")
-        self._pending.append(message)
+        self._pending.append((self.sent, message))
         self.sent += 1
 
-    def deliver(self) -> dict:
+    def deliver(self, round_: int = 0, alive=None) -> dict:
         """Messages of the previous round by recipient, each in the order sent: a
         broadcast goes to every member but the sender, an addressed message to its
-        recipients only."""
+        recipients only. With ``alive`` (names), the fates are recorded."""
         inboxes = defaultdict(list)
-        for msg in self._pending:
+        for index, msg in self._pending:
             to = msg.recipients
             for member in self.members:
                 if member != msg.sender and (to is None or member in to):
                     inboxes[member].append(msg)
+                    if alive is not None:
+                        self._fates.append((index, member, "delivered", round_) if member in alive
+                                           else (index, member, "dead", -1))
         self._pending = []
         return inboxes
+
+    def end_round(self, round_: int, alive) -> None:
+        """Nothing to transmit: everything sent goes out at once."""
+
+    def take_relays(self) -> list:
+        return []
+
+    def fate_log(self) -> list:
+        """Every delivery's fate (index, recipient, fate, round delivered or -1); what was
+        sent in the last round is ``pending``."""
+        log = list(self._fates)
+        for index, msg in self._pending:
+            to = msg.recipients
+            log += [(index, m, "pending", -1) for m in self.members if m != msg.sender and (to is None or m in to)]
+        return log

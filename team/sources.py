@@ -11,7 +11,9 @@ import numpy as np
 
 from common.errors import InputError
 from sim.config import CameraConfig, SimConfig
+from sim.radio import WallCounter
 from sim.simulation import CampusSim, preprocess, to_float
+from team.links import Places
 
 
 class SourceError(InputError):
@@ -50,6 +52,13 @@ class DatasetSource:
         """The pose (x, y, yaw) of every recorded frame per robot (for the places of nodes)."""
         return {r: self.dataset.load(r)["poses"] for r in self.frames}
 
+    def places(self, walls: bool = False) -> Places:
+        """Where the robots are round by round, for a link model (``--comms``): the recorded
+        poses (replayed again with ``loop``), and with ``walls`` the dataset's campus, built
+        from its manifest's config, to count the walls between cameras."""
+        counter = WallCounter(self.dataset.config) if walls else None
+        return Places(self.poses(), self.fps, counter, wrap=True)
+
 
 class LiveSource:
     """The running campus simulation: one tick per round."""
@@ -63,6 +72,7 @@ class LiveSource:
         self.sim = CampusSim(self.config)
         self.robots = tuple(robots)
         self._seen = {r: [] for r in robots}
+        self._poses = {r: [] for r in robots}
         self._next = 0
 
     def __call__(self, round_: int) -> dict:
@@ -72,6 +82,7 @@ class LiveSource:
         for f in self.sim.capture():
             grey = self._preprocess(f.rgb)
             self._seen[f.robot].append(grey)
+            self._poses[f.robot].append(f.pose)
             frames[f.robot] = to_float(grey)
         self.sim.advance()
         self._next += 1
@@ -79,6 +90,12 @@ class LiveSource:
 
     def recorded(self) -> dict:
         return {r: np.asarray(v, dtype=np.uint8) for r, v in self._seen.items()}
+
+    def places(self, walls: bool = False) -> Places:
+        """Where the robots are, round by round as the simulation runs (each round's poses
+        are there once its frames are), for a link model (``--comms``)."""
+        counter = WallCounter(self.config) if walls else None
+        return Places(self._poses, self.fps, counter)
 
     def close(self):
         self.sim.close()

@@ -40,6 +40,7 @@ from tqdm import tqdm
 from common.errors import InputError, SchemaError
 from common.frames import FRAME_DIM
 from memory import NOISE_SOURCE, GNGParams, GrowingNeuralGas
+from team.links import LinkedBus, parse_comms
 from team.messages import DEFAULT_STRATEGY, KeyframeBus, KeyframeMessage, MemoryDigest
 from team.strategies import DIGEST_EVERY, STRATEGIES, SharingStrategy, make_strategy
 
@@ -67,6 +68,7 @@ class TeamConfig:
     events: tuple = ()           # (round, robot id, "kill" | "join"), in round order
     strategy: str = DEFAULT_STRATEGY  # which keyframes to send, to whom (team.strategies)
     digest_every: int = DIGEST_EVERY  # rounds between digests (only the "targeted" strategy sends them)
+    comms: str = ""              # the link model's SPEC (team.links); "": all-to-all, instant, lossless
 
     def validate(self) -> None:
         if not self.team:
@@ -85,6 +87,15 @@ class TeamConfig:
             raise TeamConfigError(f"--seed must be a non-negative whole number, got {self.seed}")
         self._validate_events()
         self._validate_strategy()
+        if self.comms:
+            spec = self.comms_spec()
+            if spec.needs_places and self.blind:
+                raise TeamConfigError(f"--comms {self.comms}: range and walls need every robot's position, and the "
+                                      f"blind robot (--blind) has none: drop --blind or those terms")
+
+    def comms_spec(self):
+        """The parsed link model, or None without ``--comms``."""
+        return parse_comms(self.comms) if self.comms else None
 
     def _validate_strategy(self) -> None:
         names = ", ".join(STRATEGIES)
@@ -147,6 +158,8 @@ class TeamConfig:
             d["strategy"] = self.strategy
             if self.uses_digests:
                 d["digest_every"] = self.digest_every
+        if self.comms:  # and one without a link model
+            d["comms"] = self.comms
         return d
 
     @classmethod
@@ -158,7 +171,7 @@ class TeamConfig:
         unknown = sorted(set(d) - fields)
         if unknown:
             raise SchemaError(f"{where}.{unknown[0]} is not a team setting (known: {', '.join(sorted(fields))})")
-        missing = sorted(fields - set(d) - {"events", "strategy", "digest_every"})
+        missing = sorted(fields - set(d) - {"events", "strategy", "digest_every", "comms"})
         if missing:
             raise SchemaError(f"{where}.{missing[0]} is missing")
         strategy = d.get("strategy", DEFAULT_STRATEGY)
@@ -177,9 +190,12 @@ class TeamConfig:
                 raise SchemaError(f"{where}.{key} must be a whole number, got {d[key]!r}")
         if not isinstance(d["blind"], bool):
             raise SchemaError(f"{where}.blind must be true or false, got {d['blind']!r}")
+        comms = d.get("comms", "")
+        if not isinstance(comms, str) or "comms" in d and not comms:
+            raise SchemaError(f"{where}.comms must be a link model's SPEC (e.g. \"range=30\"), got {comms!r}")
         config = cls(team=tuple(team), period=d["period"], blind=d["blind"], seed=d["seed"], rounds=d["rounds"],
                      gng=GNGParams.from_dict(d["gng"], strict=True), events=_events_from(d.get("events", []), where),
-                     strategy=strategy, digest_every=d.get("digest_every", DIGEST_EVERY))
+                     strategy=strategy, digest_every=d.get("digest_every", DIGEST_EVERY), comms=comms)
         config.validate()
         return config
 
@@ -239,6 +255,9 @@ class TeamObserver:
 
     def on_digest(self, robot: "Robot", digest: MemoryDigest) -> None:
         """Each digest sent (the ``targeted`` strategy's)."""
+
+    def on_relay(self, robot: "Robot", message: KeyframeMessage) -> None:
+        """Each keyframe a robot forwards (``--comms relay=H``): ``message.hops`` >= 1."""
 
     def after_round(self, team: "Team") -> None:
         pass
@@ -395,9 +414,12 @@ def query_memories(askers, frames: np.ndarray) -> QueryAnswers:
 
 
 class Team:
-    """Robots, an in-process keyframe bus and a round clock."""
+    """Robots, an in-process keyframe bus and a round clock. With ``config.comms`` the bus
+    is a link model (:class:`team.links.LinkedBus`); ``places``
+    (:class:`team.links.Places`) says where the robots are, for its range and walls, and
+    the rounds per second, for its bandwidth."""
 
-    def __init__(self, config: TeamConfig, observers=()):
+    def __init__(self, config: TeamConfig, observers=(), places=None):
         config.validate()
         self.config = config
         self.observers = tuple(observers)
@@ -405,7 +427,9 @@ class Team:
         self.robots = [Robot(rid, config.sources, config.gng, *streams[rid], blind=(rid == BLIND_ID and config.blind),
                              observers=self.observers, strategy=config.make_strategy())
                        for rid in config.members]
-        self.bus = KeyframeBus([r.name for r in self.robots])
+        spec = config.comms_spec()
+        names = [r.name for r in self.robots]
+        self.bus = KeyframeBus(names) if spec is None else LinkedBus(names, spec, config.seed, places)
         self.digest_bus = KeyframeBus([r.name for r in self.robots])  # digests: used by "targeted" only
         self._digest_every = config.digest_every if config.uses_digests else 0
         self._by_name = {r.name: r for r in self.robots}
@@ -429,7 +453,8 @@ class Team:
                 robot.joined_round = t
             else:
                 robot.died_round = t
-        inboxes = self.bus.deliver()                       # step 2: last round's keyframes
+        alive = {r.name for r in self.robots if r.active}
+        inboxes = self.bus.deliver(t, alive)               # step 2: last round's keyframes
         if self._digest_every:                             # and digests, to the strategies
             for name, digests in self.digest_bus.deliver().items():
                 robot = self._by_name[name]
@@ -447,10 +472,18 @@ class Team:
                 if robot.active:
                     for msg in robot.send_keyframes(t, tuple(n for n in living if n != robot.name)):
                         self.bus.broadcast(msg)
+        for name, parent, msg in self.bus.take_relays():   # --comms relay=H: forward what arrived
+            robot = self._by_name[name]
+            relayed = msg.relayed(name, t)
+            if relayed is not None:
+                for o in self.observers:
+                    o.on_relay(robot, relayed)
+                self.bus.broadcast(relayed, parent=parent)
         if self._digest_every and (t + 1) % self._digest_every == 0:
             for robot in self.robots:
                 if robot.active:
                     self.digest_bus.broadcast(robot.send_digest(t))
+        self.bus.end_round(t, alive)                       # the link model transmits
         self.round += 1
         for o in self.observers:
             o.after_round(self)

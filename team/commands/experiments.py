@@ -8,7 +8,8 @@ import time
 from pathlib import Path
 
 from sim.dataset import open_dataset
-from team.commands.learn import add_event_options, add_query_options, add_strategy_options, events_of, strategy_of
+from team.commands.learn import (add_comms_option, add_event_options, add_query_options, add_strategy_options, comms_of,
+                                  events_of, strategy_of)
 from team.commands.options import add_quiet, int_list, positive
 from team.experiments.compare import CompareScale, compare_strategies
 from team.experiments.queries import QuerySet
@@ -32,7 +33,7 @@ def cmd_sweep(args) -> int:
     specs = grid_specs(args.teams, args.periods, args.seeds, rounds, prefix="sweep", loop=args.loop,
                        frame_skip=args.frame_skip, events=events_of(args), queries=queries,
                        query_stride=args.query_stride, query_every=args.query_every, central=args.central,
-                       **strategy_of(args))
+                       **strategy_of(args), comms=comms_of(args))
     for spec in specs:
         spec.config().validate()  # every event names a robot of every team, within the run
     check_dataset_fits(ds, rounds, args.loop, args.teams)
@@ -94,6 +95,7 @@ def add_commands(sub) -> None:
     p.add_argument("--frame-skip", action="store_true", help="the paper's optional frame skipping")
     add_strategy_options(p)
     add_event_options(p)
+    add_comms_option(p)
     add_query_options(p)
     p.add_argument("--central", action="store_true",
                    help="also learn a central memory fed every keyframe sent (the paper's alternative)")

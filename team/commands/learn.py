@@ -17,6 +17,7 @@ from team.experiments.run import RunOptions, check_result, run_team
 from team.experiments.sweep import dataset_record, gng_params
 from team.sources import DatasetSource, LiveSource
 from team.strategies import DIGEST_EVERY, STRATEGIES
+from team.links import parse_comms
 from team.team import TeamConfig, TeamConfigError, parse_events
 
 
@@ -78,11 +79,19 @@ def strategy_of(args) -> dict:
     return {"strategy": strategy, "digest_every": args.digest_every}
 
 
+def comms_of(args) -> str:
+    """The --comms option as the config's canonical SPEC ("" without it)."""
+    if getattr(args, "comms", None) is None:
+        return ""
+    return parse_comms(args.comms).text()
+
+
 def cmd_learn(args) -> int:
     ds = open_dataset(args.dataset)
     rounds = args.rounds if args.rounds is not None else ds.frames
     config = TeamConfig(team=tuple(args.team), period=args.period, blind=args.blind, seed=args.seed,
-                        rounds=rounds, gng=gng_params(args.frame_skip), events=events_of(args), **strategy_of(args))
+                        rounds=rounds, gng=gng_params(args.frame_skip), events=events_of(args), **strategy_of(args),
+                        comms=comms_of(args))
     config.validate()
     source = DatasetSource(ds, config.team, rounds, loop=args.loop)
     queries = QuerySet(open_dataset(args.queries), config.team, args.query_stride, training=ds) if args.queries else None
@@ -102,7 +111,7 @@ def _live_source(team, live: dict):
 def cmd_live(args) -> int:
     config = TeamConfig(team=tuple(args.team), period=args.period, blind=args.blind, seed=args.seed,
                         rounds=args.frames, gng=gng_params(args.frame_skip), events=events_of(args),
-                        **strategy_of(args))
+                        **strategy_of(args), comms=comms_of(args))
     config.validate()
     w, h = parse_size(args.size)
     live = {"seed": args.seed, "frames": args.frames, "size": [w, h], "gl": args.gl}
@@ -178,6 +187,7 @@ def _team_options(p):
                    help="also learn a central memory fed every keyframe sent (the paper's alternative)")
     add_strategy_options(p)
     add_event_options(p)
+    add_comms_option(p)
     _output_options(p)
 
 
@@ -187,6 +197,13 @@ def add_strategy_options(p):
                         f"the paper's random cluster to everyone)")
     p.add_argument("--digest-every", type=whole("--digest-every"), default=None, metavar="K",
                    help=f"rounds between the memory digests of --strategy targeted (default {DIGEST_EVERY})")
+
+
+def add_comms_option(p):
+    p.add_argument("--comms", default=None, metavar="SPEC",
+                   help="a link model between robots: comma-separated key=value terms range=R (m), walls=on "
+                        "[wall_db=D], loss=P, burst=P_GB:P_BG, latency=L (rounds), bandwidth=B (bytes/s) [queue=Q], "
+                        "relay=H (hops); default: all-to-all, instant, lossless")
 
 
 def add_event_options(p):

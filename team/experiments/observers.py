@@ -54,6 +54,9 @@ class MessageLog(TeamObserver):
     def on_broadcast(self, robot, message) -> None:
         self.messages.append(message)
 
+    def on_relay(self, robot, message) -> None:
+        self.messages.append(message)
+
 
 class Bandwidth(TeamObserver):
     """Bytes each robot sends, as the message formats encode them (``to_json``): its
@@ -69,6 +72,9 @@ class Bandwidth(TeamObserver):
     def on_broadcast(self, robot, message) -> None:
         self.messages[robot.name] += 1
         self.bytes[robot.name] += message.encoded_size()
+
+    def on_relay(self, robot, message) -> None:  # a forwarded keyframe is sent again
+        self.on_broadcast(robot, message)
 
     def on_digest(self, robot, digest) -> None:
         self.digests[robot.name] += 1

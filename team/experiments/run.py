@@ -168,7 +168,9 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     no_sharing = NoSharing(config) if queries is not None else None
     central = CentralMemory(config) if options.central else None
     observers += [o for o in (flows, log, query_trace, no_sharing, central) if o is not None]
-    team = Team(config, observers=observers)
+    spec = config.comms_spec()
+    places = source.places(walls=spec.walls) if spec is not None else None
+    team = Team(config, observers=observers, places=places)
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
     reference = AppearanceReference(source.recorded())  # built once, used for every robot
     robots = [robot_summary(r, trace, reference) for r in team.robots]
@@ -192,6 +194,7 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
         "team_share_percent_late": trace.late_mean(trace.trace["team_share_percent"]),
         "appearance_agreement": _pooled_agreement(sighted),
         "keyframes_sent": team.bus.sent,
+        **({"links": team.bus.summary()} if spec is not None else {}),
         "bandwidth": bandwidth.summary(source.recorded(), config.rounds, source.fps),
         **({"events": config.to_dict()["events"]} if config.events else {}),
         "trace": trace.trace,
@@ -215,7 +218,7 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
                 summary["dynamics"] = dict(flows.counts[summary["name"]])
     with StagedDirectory(out, replace=replace or owned) as tmp:
         if log is not None:
-            write_messages(tmp / "messages.npz", log.messages)
+            write_messages(tmp / "messages.npz", log.messages, team.bus.fate_log())
         for robot in team.robots:
             robot.memory.save(tmp / f"{robot.name}_memory.npz", own=robot.own)
         if no_sharing is not None:
@@ -230,10 +233,14 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     return result
 
 
-def write_messages(path: Path, messages) -> None:
+def write_messages(path: Path, messages, fates=()) -> None:
     """Every keyframe message of a run as plain arrays: sender, round, image, provenance,
     the strategy that chose it and its recipients (comma-separated names; "" for a
-    broadcast to every teammate)."""
+    broadcast to every teammate), its hop count and first sender (relaying); and every
+    delivery's fate (``fate_message``: the message's index in these arrays,
+    ``fate_recipient``, ``fate``: one of :data:`team.links.FATES`, ``fate_round``: the
+    round delivered or -1), one row per message and recipient."""
+    fates = list(fates)
     write_npz(path, {
         "sender": np.array([m.sender for m in messages], dtype="U16"),
         "round": np.array([m.round for m in messages], dtype=np.int64),
@@ -243,6 +250,12 @@ def write_messages(path: Path, messages) -> None:
         "strategy": np.array([m.strategy for m in messages], dtype="U16"),
         "recipients": np.array([",".join(m.recipients) if m.recipients is not None else "" for m in messages],
                                dtype="U64"),
+        "hops": np.array([m.hops for m in messages], dtype=np.int64),
+        "origin": np.array([m.origin or m.sender for m in messages], dtype="U16"),
+        "fate_message": np.array([f[0] for f in fates], dtype=np.int64),
+        "fate_recipient": np.array([f[1] for f in fates], dtype="U16"),
+        "fate": np.array([f[2] for f in fates], dtype="U16"),
+        "fate_round": np.array([f[3] for f in fates], dtype=np.int64),
     })
 
 

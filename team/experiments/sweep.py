@@ -73,12 +73,13 @@ class RunSpec:
     central: bool = False       # learn the central-memory baseline
     strategy: str = DEFAULT_STRATEGY  # the sharing strategy (team.strategies)
     digest_every: int = DIGEST_EVERY  # its digest period (targeted only)
+    comms: str = ""             # the link model's SPEC (team.links), "" for none
     tags: dict = field(default_factory=dict)
 
     def config(self) -> TeamConfig:
         return TeamConfig(team=tuple(self.team), period=self.period, blind=self.blind, seed=self.seed,
                           rounds=self.rounds, gng=gng_params(self.frame_skip), events=tuple(self.events),
-                          strategy=self.strategy, digest_every=self.digest_every)
+                          strategy=self.strategy, digest_every=self.digest_every, comms=self.comms)
 
     def options(self) -> RunOptions:
         return RunOptions(figures=self.figures, instrument=self.instrument, log_messages=self.log_messages,
@@ -98,6 +99,8 @@ class RunSpec:
             d.pop("strategy")
         if not getattr(STRATEGIES.get(self.strategy), "uses_digests", False):
             d.pop("digest_every")
+        if not self.comms:  # nor one without a link model
+            d.pop("comms")
         return d
 
 
