@@ -21,9 +21,10 @@ comma-separated ``key=value`` terms (:func:`parse_comms`):
   ``KeyframeMessage.to_json`` encodes a message; what waits is queued, and a message put
   on a full queue drops the oldest waiting one (fate ``queue``);
 - ``relay=H``: a robot forwards each keyframe it receives, the same round, unless it has
-  travelled H hops already; every message carries its hop count (``hops``) and its first
-  sender (``origin``), and a robot that already has a keyframe drops another copy of it
-  (fate ``duplicate``).
+  travelled H hops already, to every teammate but itself and the keyframe's first sender
+  (to the remaining recipients of an addressed keyframe; not at all when no one is left);
+  every message carries its hop count (``hops``) and its first sender (``origin``), and a
+  robot that already has a keyframe drops another copy of it (fate ``duplicate``).
 
 Every delivery (a message and one of its recipients) gets one fate: ``delivered`` (with
 its round), ``range``, ``walls`` (the path-loss draw failed), ``loss`` (Bernoulli or
@@ -292,8 +293,10 @@ class LinkedBus:
     # -------------------------------------------------------------- sending
 
     def _recipients(self, message) -> list:
+        """Who a transmission is for: its recipients (every member but the sender for a
+        broadcast), never the sender, nor, for a relay, the keyframe's first sender."""
         to = message.recipients
-        return [m for m in self.members if m != message.sender and (to is None or m in to)]
+        return [m for m in self.members if m != message.sender and m != message.origin and (to is None or m in to)]
 
     def broadcast(self, message, parent: int | None = None) -> None:
         """Queue ``message`` at its sender; ``parent``: the index of the transmission a relay forwards."""
@@ -407,13 +410,16 @@ class LinkedBus:
                     continue
                 holders.add(r)
                 if msg.hops < self.spec.relay:
-                    self._relays.append((r, index, msg))
+                    relayed = msg.relayed(r, round_)
+                    if relayed is not None and self._recipients(relayed):  # someone else to forward it to
+                        self._relays.append((r, index, relayed))
             self._fates.append((index, r, DELIVERED, round_))
             inboxes[r].append(msg)
         return inboxes
 
     def take_relays(self) -> list:
-        """(recipient, index, message) of this round's deliveries that it forwards."""
+        """(robot, index, relayed message) for each of this round's deliveries that the
+        robot forwards: one hop more, to its recipients but the robot and the first sender."""
         out, self._relays = self._relays, []
         return out
 

@@ -472,13 +472,10 @@ class Team:
                 if robot.active:
                     for msg in robot.send_keyframes(t, tuple(n for n in living if n != robot.name)):
                         self.bus.broadcast(msg)
-        for name, parent, msg in self.bus.take_relays():   # --comms relay=H: forward what arrived
-            robot = self._by_name[name]
-            relayed = msg.relayed(name, t)
-            if relayed is not None:
-                for o in self.observers:
-                    o.on_relay(robot, relayed)
-                self.bus.broadcast(relayed, parent=parent)
+        for name, parent, relayed in self.bus.take_relays():   # --comms relay=H: forward what arrived
+            for o in self.observers:
+                o.on_relay(self._by_name[name], relayed)
+            self.bus.broadcast(relayed, parent=parent)
         if self._digest_every and (t + 1) % self._digest_every == 0:
             for robot in self.robots:
                 if robot.active:

@@ -1,0 +1,360 @@
+"""What links between robots cost the team (``robot-team links``): share and teammate
+percentages, recognition of the areas a robot never saw (held-out queries) and the bytes
+sent, against the link's range R and its loss P, by team size, with and without relaying.
+
+Every run is a team run on a recorded dataset with ``--comms`` (:mod:`team.links`), its
+held-out query dataset (another seed, the same places) and the no-sharing baseline
+(:mod:`team.experiments.baselines`). The unlimited link (no ``--comms``: the paper's
+all-to-all, instant, lossless bus) is the end of both axes: R = infinity and P = 0; it is
+one run per team size and seed, shared by both axes and by both relay settings (a relay
+on a link that reaches everyone only makes duplicates, which are dropped, so the
+memories are those of the unlimited link). ``walls=on`` (the path-loss model with walls
+counted by ray between the cameras) is one more point per team size and relay setting.
+
+Intervals are 95% over samples (a learning seed on one dataset; t-intervals under 5
+samples, else bootstrap), from :func:`team.experiments.compare._interval`. The report's
+sentences are chosen by the computed numbers: a direction is claimed only where the
+paired difference (same seed and dataset) has an interval that excludes 0.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from common.files import write_csv, write_json, write_text
+from team.experiments.compare import _interval
+from team.experiments.plots import plt, save_atomic
+from team.experiments.report import LEVEL, _fmt, _jsonable
+from team.experiments.reproduce import ensure_dataset, training_dirs
+from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
+from team.experiments.worth import run_measures
+from team.links import parse_comms
+
+STUDY_SEED = 2011  # the study's own bootstrap stream: fixed, so the report is reproducible
+UNLIMITED = math.inf
+
+# Per-run measures: (name in the report, bounded to [0, 100]?)
+MEASURES = {
+    "share": ("share %", True),
+    "teammate": ("teammate %", True),
+    "unseen": ("recognition of unseen areas %", True),
+    "team": ("team recognition %", True),
+    "delivered": ("deliveries delivered %", True),
+    "kbps": ("kB/s sent per robot", False),
+}
+
+
+@dataclass(frozen=True)
+class LinksScale:
+    teams: tuple = (2, 3, 5)
+    ranges: tuple = (10.0, 20.0, 30.0, 50.0)
+    losses: tuple = (0.25, 0.5, 0.75, 1.0)
+    relays: tuple = (0, 2)
+    walls: bool = True
+    period: int = 15
+    seeds: int = 3
+    datasets: int = 1
+    frames: int = 2500
+    dataset_seed: int = 0
+
+    def validate(self) -> None:
+        if not self.teams or not self.relays or not (self.ranges or self.losses):
+            raise SweepError("give at least one team size, one relay setting and one range or loss")
+        for n in self.teams:
+            team_of(n)
+            if n < 2:
+                raise SweepError(f"--teams {n}: a link needs two robots, give sizes of 2 to 5")
+        for name, values in (("--teams", self.teams), ("--ranges", self.ranges), ("--losses", self.losses),
+                             ("--relays", self.relays)):
+            if len(set(values)) != len(values):
+                raise SweepError(f"{name} lists a value twice: give each once")
+        for r in self.ranges:
+            parse_comms(f"range={r}")
+        for p in self.losses:
+            parse_comms(f"loss={p}")
+        for h in self.relays:
+            parse_comms(f"relay={h}")
+        if self.period <= 0 or self.seeds <= 0 or self.datasets <= 0 or self.frames <= 0:
+            raise SweepError("--period, --seeds, --datasets and --frames must be positive")
+
+
+def _comms(term: str, relay: int) -> str:
+    return parse_comms(f"{term},relay={relay}" if relay else term).text()
+
+
+def plan(scale: LinksScale, out: Path) -> list:
+    """Every run; ``tags``: dataset, axis (``none``, ``range``, ``loss``, ``walls``),
+    value, relay."""
+    specs = []
+    for d in training_dirs(scale.datasets, scale.dataset_seed):
+        k = d["index"]
+        queries = str(Path(out) / d["queries"])
+        for n in scale.teams:
+            for s in range(scale.seeds):
+                def add(name, comms, axis, value, relay):
+                    specs.append(RunSpec(f"{name}_d{k}_n{n}_s{s}", team_of(n), scale.period, s, scale.frames,
+                                         queries=queries, comms=comms,
+                                         tags={"dataset": k, "axis": axis, "value": value, "relay": relay}))
+                add("unlimited", "", "none", None, 0)
+                for h in scale.relays:
+                    for r in scale.ranges:
+                        add(f"range{_tag(r)}_h{h}", _comms(f"range={r}", h), "range", float(r), h)
+                    for p in scale.losses:
+                        add(f"loss{_tag(p)}_h{h}", _comms(f"loss={p}", h), "loss", float(p), h)
+                    if scale.walls:
+                        add(f"walls_h{h}", _comms("walls=on", h), "walls", None, h)
+    return specs
+
+
+def _tag(v: float) -> str:
+    return parse_comms(f"range={v}").text().removeprefix("range=").replace(".", "p")
+
+
+def run_numbers(result: dict) -> dict:
+    """The per-run measures of :data:`MEASURES`."""
+    m = run_measures(result)
+    sighted = [r for r in result["robots"] if not r["blind"]]
+    bw = [result["bandwidth"]["robots"][r["name"]] for r in sighted]
+    links = result.get("links")
+    if links is None:  # the unlimited bus: everything reaches every living teammate
+        delivered = 100.0
+    else:
+        total = sum(links["totals"].values()) - links["totals"]["pending"] - links["totals"]["duplicate"]
+        delivered = 100.0 * links["totals"]["delivered"] / total if total else 0.0
+    return {"share": result["team_share_percent"], "teammate": result["team_teammate_percent"],
+            "unseen": m["unseen"], "team": m["team"], "delivered": delivered,
+            "kbps": float(np.mean([b["bytes_per_s"] for b in bw])) / 1000.0}
+
+
+def study_numbers(results: dict, specs, scale: LinksScale, rng=None) -> dict:
+    """Per axis, value, team size and relay: each measure's mean and interval over
+    samples; the paired directions along each axis and of relaying."""
+    rng = np.random.default_rng(np.random.SeedSequence(STUDY_SEED)) if rng is None else rng
+    per = {}  # (axis, value, n, relay) -> {sample: measures}
+    base = {}  # n -> {sample: measures} of the unlimited bus
+    for spec in specs:
+        t = spec.tags
+        sample = (t["dataset"], spec.seed)
+        m = run_numbers(results[spec.name])
+        if t["axis"] == "none":
+            base.setdefault(len(spec.team), {})[sample] = m
+        else:
+            per.setdefault((t["axis"], t["value"], len(spec.team), t["relay"]), {})[sample] = m
+    for n, samples in base.items():  # the unlimited bus is R = infinity and P = 0, with or without relay
+        for h in scale.relays:
+            per[("range", UNLIMITED, n, h)] = samples
+            per[("loss", 0.0, n, h)] = samples
+    cells = []
+    for (axis, value, n, h), samples in sorted(per.items(), key=lambda kv: (kv[0][0], kv[0][2], kv[0][3],
+                                                                            -1 if kv[0][1] is None else kv[0][1])):
+        row = {"axis": axis, "value": value, "team_size": n, "relay": h, "samples": len(samples)}
+        for key, (_, bounded) in MEASURES.items():
+            row[key] = _interval([s[key] for s in samples.values()], bounded, rng)
+        cells.append(row)
+
+    def paired(a, b, key):
+        common = sorted(set(a) & set(b))
+        return _interval([a[s][key] - b[s][key] for s in common], False, rng)
+
+    directions = []  # along each axis: its worst end against the unlimited bus
+    for n in scale.teams:
+        for h in scale.relays:
+            for axis, worst in (("range", min(scale.ranges, default=None)), ("loss", max(scale.losses, default=None))):
+                if worst is None:
+                    continue
+                worst = float(worst)
+                for key in ("share", "teammate", "unseen"):
+                    directions.append({"axis": axis, "team_size": n, "relay": h, "measure": key, "worst": worst,
+                                       "diff": paired(per[(axis, worst, n, h)], base[n], key)})
+    relaying = []  # relay h > 0 against none, cell by cell
+    for h in [h for h in scale.relays if h]:
+        if 0 not in scale.relays:
+            break
+        for key in ("teammate", "unseen", "kbps"):
+            counts = {"higher": 0, "lower": 0, "unclear": 0}
+            ratio = []
+            for (axis, value, n, hh), samples in per.items():
+                if hh != h or (axis, value) in (("range", UNLIMITED), ("loss", 0.0)):
+                    continue
+                iv = paired(samples, per[(axis, value, n, 0)], key)
+                counts["higher" if iv["lo"] > 0 else "lower" if iv["hi"] < 0 else "unclear"] += 1
+                if key == "kbps":
+                    ratio += [samples[s]["kbps"] / per[(axis, value, n, 0)][s]["kbps"]
+                              for s in samples if per[(axis, value, n, 0)][s]["kbps"] > 0]
+            relaying.append({"relay": h, "measure": key, **counts,
+                             "kbps_ratio": float(np.mean(ratio)) if ratio else None})
+    return {"teams": list(scale.teams), "ranges": [float(r) for r in scale.ranges],
+            "losses": [float(p) for p in scale.losses], "relays": list(scale.relays), "walls": scale.walls,
+            "period": scale.period, "seeds": scale.seeds, "datasets": scale.datasets, "frames": scale.frames,
+            "level": LEVEL, "cells": cells, "directions": directions, "relaying": relaying,
+            "measures": {k: v[0] for k, v in MEASURES.items()}}
+
+
+# ------------------------------------------------------------------ words
+
+
+def _value_text(axis, value) -> str:
+    if axis == "range":
+        return "unlimited" if value == UNLIMITED else f"{value:g} m"
+    if axis == "loss":
+        return f"{value:g}"
+    return "walls=on"
+
+
+def _cell(nb, axis, value, n, h):
+    for c in nb["cells"]:
+        if c["axis"] == axis and c["value"] == value and c["team_size"] == n and c["relay"] == h:
+            return c
+    return None
+
+
+def _iv(x, digits=1) -> str:
+    return f"{_fmt(x['mean'], digits)} ({_fmt(x['lo'], digits)}-{_fmt(x['hi'], digits)})"
+
+
+def render_study(nb: dict) -> str:
+    samples = nb["seeds"] * nb["datasets"]
+    L = ["# Links between robots: what range, loss and relaying cost the team\n",
+         f"Generated by `robot-team links` from the runs under `runs/`: teams of "
+         f"{', '.join(map(str, nb['teams']))}; period {nb['period']}; {nb['frames']} rounds; {nb['seeds']} learning "
+         f"seed(s) on each of {nb['datasets']} dataset(s): n = {samples} samples per cell, {nb['level']:.0%} "
+         f"intervals over them (t-intervals under 5 samples, else bootstrap). Each run has its held-out queries "
+         f"(another seed, the same places); 'unseen' areas are those a robot never patrols. The unlimited link "
+         f"(no `--comms`) is both R = unlimited and P = 0. Relay H: a robot forwards what it receives, at most H "
+         f"hops. Bytes are the keyframe messages as encoded (relays included).\n",
+         "![links](links.png)\n"]
+    for axis, values in (("range", nb["ranges"] + [UNLIMITED]), ("loss", [0.0] + nb["losses"])):
+        L.append(f"## Against {'range R' if axis == 'range' else 'loss P'}\n")
+        keys = list(MEASURES)
+        L.append(f"| team | relay | {axis} | " + " | ".join(nb["measures"][k] for k in keys) + " |")
+        L.append("|---" * (len(keys) + 3) + "|")
+        for n in nb["teams"]:
+            for h in nb["relays"]:
+                for v in values:
+                    c = _cell(nb, axis, v, n, h)
+                    if c is None:
+                        continue
+                    L.append(f"| {n} | {h} | {_value_text(axis, v)} | " +
+                             " | ".join(_iv(c[k], 2 if k == "kbps" else 1) for k in keys) + " |")
+        L.append("")
+    if nb["walls"]:
+        L.append("## Walls (path-loss model, walls counted by ray between the cameras)\n")
+        keys = list(MEASURES)
+        L.append("| team | relay | " + " | ".join(nb["measures"][k] for k in keys) + " |")
+        L.append("|---" * (len(keys) + 2) + "|")
+        for n in nb["teams"]:
+            for h in nb["relays"]:
+                c = _cell(nb, "walls", None, n, h)
+                if c is not None:
+                    L.append(f"| {n} | {h} | " + " | ".join(_iv(c[k], 2 if k == "kbps" else 1) for k in keys) + " |")
+        L.append("")
+    L.append("## What the numbers say\n")
+    for d in nb["directions"]:
+        x = d["diff"]
+        name = nb["measures"][d["measure"]]
+        worst = f"R = {d['worst']:g} m" if d["axis"] == "range" else f"P = {d['worst']:g}"
+        if x["hi"] < 0:
+            way = f"is lower at {worst} than on the unlimited link, by {_fmt(-x['mean'])} points " \
+                  f"(interval {_fmt(-x['hi'])} to {_fmt(-x['lo'])})"
+        elif x["lo"] > 0:
+            way = f"is higher at {worst} than on the unlimited link, by {_fmt(x['mean'])} points " \
+                  f"(interval {_fmt(x['lo'])} to {_fmt(x['hi'])})"
+        else:
+            way = f"is not clearly different at {worst} from the unlimited link (difference {_fmt(x['mean'])}, " \
+                  f"interval {_fmt(x['lo'])} to {_fmt(x['hi'])})"
+        L.append(f"- Team of {d['team_size']}, relay {d['relay']}: {name} {way}.")
+    for r in nb["relaying"]:
+        name = nb["measures"][r["measure"]]
+        cells = r["higher"] + r["lower"] + r["unclear"]
+        if r["higher"] > r["lower"] and r["higher"] >= cells / 2:
+            way = f"raises {name} in {r['higher']} of {cells} limited-link cells"
+        elif r["lower"] > r["higher"] and r["lower"] >= cells / 2:
+            way = f"lowers {name} in {r['lower']} of {cells} limited-link cells"
+        else:
+            way = (f"changes {name} clearly in no majority of the {cells} limited-link cells "
+                   f"({r['higher']} higher, {r['lower']} lower, {r['unclear']} unclear)")
+        ratio = f"; it sends {r['kbps_ratio']:.2f}x the bytes" if r["measure"] == "kbps" and r["kbps_ratio"] else ""
+        L.append(f"- Relaying (H = {r['relay']}) {way}{ratio}.")
+    L.append("")
+    return "\n".join(L) + "\n"
+
+
+# ------------------------------------------------------------------ files
+
+_PANELS = {"share": "share %", "teammate": "teammate %", "unseen": "recognition of\nunseen areas %",
+           "kbps": "kB/s sent\nper robot"}
+
+
+def plot_study(nb: dict, path: Path) -> str:
+    axes_spec = (("range", "range R (m); right end: unlimited"), ("loss", "loss P"))
+    fig, axes = plt.subplots(len(_PANELS), 2, figsize=(10, 2.4 * len(_PANELS)), sharex="col", sharey="row",
+                             squeeze=False)
+    finite = [r for r in nb["ranges"]]
+    unlimited_x = (max(finite) * 1.4) if finite else 1.0
+    for col, (axis, label) in enumerate(axes_spec):
+        for row, key in enumerate(_PANELS):
+            ax = axes[row][col]
+            for k, n in enumerate(nb["teams"]):
+                for h in nb["relays"]:
+                    cells = sorted([c for c in nb["cells"] if c["axis"] == axis and c["team_size"] == n
+                                    and c["relay"] == h], key=lambda c: c["value"])
+                    xs = [unlimited_x if c["value"] == UNLIMITED else c["value"] for c in cells]
+                    style = "-" if h == 0 else "--"
+                    ax.plot(xs, [c[key]["mean"] for c in cells], style, marker="o", ms=3, color=f"C{k}",
+                            label=f"team of {n}, relay {h}")
+                    ax.fill_between(xs, [c[key]["lo"] for c in cells], [c[key]["hi"] for c in cells],
+                                    color=f"C{k}", alpha=0.08, lw=0)
+            ax.grid(True, alpha=0.3)
+            if col == 0:
+                ax.set_ylabel(_PANELS[key])
+            if row == len(_PANELS) - 1:
+                ax.set_xlabel(label)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), frameon=False, fontsize=8,
+               title=f"mean over n = {nb['seeds'] * nb['datasets']} samples; bands: {nb['level']:.0%} CI")
+    fig.suptitle(f"Links between robots (period {nb['period']}, {nb['frames']} rounds)")
+    fig.tight_layout(rect=(0, 0.1, 1, 0.97))
+    return save_atomic(fig, path)
+
+
+CELL_COLUMNS = ["axis", "value", "team_size", "relay", "samples"] + [f"{k}_{x}" for k in MEASURES
+                                                                      for x in ("mean", "lo", "hi")]
+
+
+def links_study(out: Path, scale: LinksScale, jobs: int = 2, progress: bool = True) -> Path:
+    """Record (or reuse) the datasets, run every spec (resumably), write the CSV, figure,
+    summary and report into ``out``."""
+    scale.validate()
+    out = prepare_out(Path(out), "links")
+    specs = plan(scale, out)
+    timings = {"datasets": 0.0}
+    training = {}
+    for d in training_dirs(scale.datasets, scale.dataset_seed):
+        training[d["index"]], t = ensure_dataset(out / d["train"], scale.frames, seed=d["seed"], progress=progress)
+        _, t2 = ensure_dataset(out / d["queries"], max(1, scale.frames // 2), seed=d["query_seed"],
+                               progress=progress)
+        timings["datasets"] += t + t2
+    start = time.perf_counter()
+    results = {}
+    for k, ds in training.items():
+        results.update(run_specs(ds, out, [s for s in specs if s.tags["dataset"] == k], jobs=jobs,
+                                 progress=progress, desc=f"links (dataset {k + 1} of {len(training)})"))
+    timings["runs"] = time.perf_counter() - start
+    nb = study_numbers(results, specs, scale)
+    plot_study(nb, out / "links.png")
+    rows = [{"axis": c["axis"], "value": "" if c["value"] is None else ("inf" if c["value"] == UNLIMITED
+                                                                          else f"{c['value']:g}"),
+             "team_size": c["team_size"], "relay": c["relay"], "samples": c["samples"],
+             **{f"{k}_{x}": f"{c[k][x]:.4f}" for k in MEASURES for x in ("mean", "lo", "hi")}} for c in nb["cells"]]
+    write_csv(out / "links_cells.csv", CELL_COLUMNS, rows)
+    summary = {**nb, "cells": [{**c, "value": "unlimited" if c["value"] == UNLIMITED else c["value"]}
+                               for c in nb["cells"]]}
+    write_json(out / "links_summary.json", _jsonable(summary))
+    write_text(out / "links_report.md", render_study(nb))
+    write_json(out / "timings.json", {k: round(v, 2) for k, v in timings.items()}, sort_keys=False)
+    return out
