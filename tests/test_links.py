@@ -133,6 +133,9 @@ def test_unlimited_range_learns_exactly_what_no_link_model_does():
     assert _same_memories(plain, linked)
     assert plain.bus.fate_log() == linked.bus.fate_log()
     assert [m.to_json() for m in plain_msgs] == [m.to_json() for m in linked_msgs]
+    relayed, relayed_msgs = _team("relay=2")  # every relay reaches robots that have the keyframe already
+    assert _same_memories(plain, relayed) and len(relayed_msgs) > len(plain_msgs)
+    assert {f for _, _, f, _ in relayed.bus.fate_log()} == {"delivered", "duplicate", "pending"}
 
 
 def test_fates_add_up_to_messages_times_recipients_and_a_seed_repeats():

@@ -29,7 +29,7 @@ import numpy as np
 from common.files import write_csv, write_json, write_text
 from team.experiments.compare import _interval
 from team.experiments.plots import plt, save_atomic
-from team.experiments.report import LEVEL, _fmt, _jsonable
+from team.experiments.report import LEVEL, _fmt, _jsonable, _signed
 from team.experiments.reproduce import ensure_dataset, training_dirs
 from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
 from team.experiments.worth import run_measures
@@ -84,6 +84,8 @@ class LinksScale:
 
 
 def _comms(term: str, relay: int) -> str:
+    if term == "relay=0":
+        return parse_comms(f"relay={relay}").text()
     return parse_comms(f"{term},relay={relay}" if relay else term).text()
 
 
@@ -100,8 +102,10 @@ def plan(scale: LinksScale, out: Path) -> list:
                     specs.append(RunSpec(f"{name}_d{k}_n{n}_s{s}", team_of(n), scale.period, s, scale.frames,
                                          queries=queries, comms=comms,
                                          tags={"dataset": k, "axis": axis, "value": value, "relay": relay}))
-                add("unlimited", "", "none", None, 0)
                 for h in scale.relays:
+                    # the unlimited link: no --comms, or only relaying (all its relays are duplicates)
+                    add("unlimited" if h == 0 else f"unlimited_h{h}", _comms("relay=0", h) if h else "", "none",
+                        None, h)
                     for r in scale.ranges:
                         add(f"range{_tag(r)}_h{h}", _comms(f"range={r}", h), "range", float(r), h)
                     for p in scale.losses:
@@ -136,19 +140,18 @@ def study_numbers(results: dict, specs, scale: LinksScale, rng=None) -> dict:
     samples; the paired directions along each axis and of relaying."""
     rng = np.random.default_rng(np.random.SeedSequence(STUDY_SEED)) if rng is None else rng
     per = {}  # (axis, value, n, relay) -> {sample: measures}
-    base = {}  # n -> {sample: measures} of the unlimited bus
+    base = {}  # (n, relay) -> {sample: measures} of the unlimited link
     for spec in specs:
         t = spec.tags
         sample = (t["dataset"], spec.seed)
         m = run_numbers(results[spec.name])
         if t["axis"] == "none":
-            base.setdefault(len(spec.team), {})[sample] = m
+            base.setdefault((len(spec.team), t["relay"]), {})[sample] = m
         else:
             per.setdefault((t["axis"], t["value"], len(spec.team), t["relay"]), {})[sample] = m
-    for n, samples in base.items():  # the unlimited bus is R = infinity and P = 0, with or without relay
-        for h in scale.relays:
-            per[("range", UNLIMITED, n, h)] = samples
-            per[("loss", 0.0, n, h)] = samples
+    for (n, h), samples in base.items():  # the unlimited link is R = infinity and P = 0
+        per[("range", UNLIMITED, n, h)] = samples
+        per[("loss", 0.0, n, h)] = samples
     cells = []
     for (axis, value, n, h), samples in sorted(per.items(), key=lambda kv: (kv[0][0], kv[0][2], kv[0][3],
                                                                             -1 if kv[0][1] is None else kv[0][1])):
@@ -170,24 +173,27 @@ def study_numbers(results: dict, specs, scale: LinksScale, rng=None) -> dict:
                 worst = float(worst)
                 for key in ("share", "teammate", "unseen"):
                     directions.append({"axis": axis, "team_size": n, "relay": h, "measure": key, "worst": worst,
-                                       "diff": paired(per[(axis, worst, n, h)], base[n], key)})
-    relaying = []  # relay h > 0 against none, cell by cell
+                                       "diff": paired(per[(axis, worst, n, h)], base[(n, h)], key)})
+    relaying = []  # relay h > 0 against none, cell by cell, per team size
     for h in [h for h in scale.relays if h]:
         if 0 not in scale.relays:
             break
-        for key in ("teammate", "unseen", "kbps"):
-            counts = {"higher": 0, "lower": 0, "unclear": 0}
-            ratio = []
-            for (axis, value, n, hh), samples in per.items():
-                if hh != h or (axis, value) in (("range", UNLIMITED), ("loss", 0.0)):
-                    continue
-                iv = paired(samples, per[(axis, value, n, 0)], key)
-                counts["higher" if iv["lo"] > 0 else "lower" if iv["hi"] < 0 else "unclear"] += 1
-                if key == "kbps":
-                    ratio += [samples[s]["kbps"] / per[(axis, value, n, 0)][s]["kbps"]
-                              for s in samples if per[(axis, value, n, 0)][s]["kbps"] > 0]
-            relaying.append({"relay": h, "measure": key, **counts,
-                             "kbps_ratio": float(np.mean(ratio)) if ratio else None})
+        for n in scale.teams:
+            for key in ("teammate", "unseen", "kbps"):
+                counts = {"higher": 0, "lower": 0, "unclear": 0}
+                ratio, largest = [], None
+                for (axis, value, nn, hh), samples in per.items():
+                    if hh != h or nn != n or (axis, value) in (("range", UNLIMITED), ("loss", 0.0)):
+                        continue
+                    plain = per[(axis, value, n, 0)]
+                    iv = paired(samples, plain, key)
+                    counts["higher" if iv["lo"] > 0 else "lower" if iv["hi"] < 0 else "unclear"] += 1
+                    if largest is None or abs(iv["mean"]) > abs(largest["diff"]["mean"]):
+                        largest = {"axis": axis, "value": value, "diff": iv}
+                    if key == "kbps":
+                        ratio += [samples[s]["kbps"] / plain[s]["kbps"] for s in samples if plain[s]["kbps"] > 0]
+                relaying.append({"relay": h, "team_size": n, "measure": key, **counts, "largest": largest,
+                                 "kbps_ratio": float(np.mean(ratio)) if ratio else None})
     return {"teams": list(scale.teams), "ranges": [float(r) for r in scale.ranges],
             "losses": [float(p) for p in scale.losses], "relays": list(scale.relays), "walls": scale.walls,
             "period": scale.period, "seeds": scale.seeds, "datasets": scale.datasets, "frames": scale.frames,
@@ -271,15 +277,19 @@ def render_study(nb: dict) -> str:
     for r in nb["relaying"]:
         name = nb["measures"][r["measure"]]
         cells = r["higher"] + r["lower"] + r["unclear"]
-        if r["higher"] > r["lower"] and r["higher"] >= cells / 2:
-            way = f"raises {name} in {r['higher']} of {cells} limited-link cells"
-        elif r["lower"] > r["higher"] and r["lower"] >= cells / 2:
-            way = f"lowers {name} in {r['lower']} of {cells} limited-link cells"
-        else:
-            way = (f"changes {name} clearly in no majority of the {cells} limited-link cells "
-                   f"({r['higher']} higher, {r['lower']} lower, {r['unclear']} unclear)")
-        ratio = f"; it sends {r['kbps_ratio']:.2f}x the bytes" if r["measure"] == "kbps" and r["kbps_ratio"] else ""
-        L.append(f"- Relaying (H = {r['relay']}) {way}{ratio}.")
+        digits = 2 if r["measure"] == "kbps" else 1
+        way = (f"clearly higher in {r['higher']} of {cells} limited-link cells, lower in {r['lower']} "
+               f"(the rest not clearly different)")
+        big = r["largest"]
+        if big is not None:
+            where = f"range {big['value']:g} m" if big["axis"] == "range" else (
+                f"loss {big['value']:g}" if big["axis"] == "loss" else "walls=on")
+            d = big["diff"]
+            way += (f"; the largest difference is at {where}: {_signed(d['mean'], digits)} (interval "
+                    f"{_signed(d['lo'], digits)} to {_signed(d['hi'], digits)})")
+        ratio = (f"; it sends {r['kbps_ratio']:.2f}x the bytes on average" if r["measure"] == "kbps"
+                 and r["kbps_ratio"] else "")
+        L.append(f"- Relaying (H = {r['relay']}), team of {r['team_size']}, {name}: {way}{ratio}.")
     L.append("")
     return "\n".join(L) + "\n"
 
