@@ -254,7 +254,7 @@ def test_walls_are_counted_between_cameras_and_robots_are_not_walls(small_datase
 
 def test_a_linked_run_with_walls_reruns_byte_for_byte_and_logs_every_fate(small_dataset, tmp_path):
     run, again = tmp_path / "run", tmp_path / "again"
-    proc = run_cli("learn", small_dataset.path, "--team", "1,2,3,4", "--period", "5", "--out", run, "--quiet",
+    proc = run_cli("learn", small_dataset.path, "--team", "1,2,3,4", "--period", "5", "--rounds", "120", "--out", run, "--quiet",
                    "--no-figures", "--log-messages", "--comms", "walls=on,loss=0.1,latency=1,relay=2", timeout=300)
     assert proc.returncode == 0, proc.stderr
     result = json.loads((run / "result.json").read_text())
@@ -275,3 +275,32 @@ def test_a_linked_run_with_walls_reruns_byte_for_byte_and_logs_every_fate(small_
     assert proc.returncode == 0, proc.stderr
     for name in ["result.json", "messages.npz"] + [f"{r}_memory.npz" for r in members]:
         assert (run / name).read_bytes() == (again / name).read_bytes(), name
+
+
+# ------------------------------------------------------------------ the study
+
+
+def test_the_links_study_writes_its_cells_figure_and_report(small_dataset, query_dataset, tmp_path):
+    import csv
+
+    from team.experiments.links_study import LinksScale, links_study
+
+    scale = LinksScale(teams=(2, 3), ranges=(10.0,), losses=(1.0,), relays=(0, 1), walls=False, seeds=1, frames=100)
+    out = links_study(tmp_path / "links", scale, jobs=1, progress=False, dataset=small_dataset,
+                      queries=query_dataset)
+    rows = list(csv.DictReader((out / "links_cells.csv").open()))
+    # per team and relay: range 10 and unlimited, loss 0 and 1
+    assert len(rows) == 2 * 2 * 4
+    cell = {(r["axis"], r["value"], r["team_size"], r["relay"]): r for r in rows}
+    for n in ("2", "3"):
+        for h in ("0", "1"):
+            assert float(cell[("loss", "1", n, h)]["teammate_mean"]) == 0.0
+            assert float(cell[("loss", "1", n, h)]["unseen_mean"]) == 0.0
+            assert cell[("loss", "0", n, h)]["teammate_mean"] == cell[("range", "inf", n, h)]["teammate_mean"]
+            assert float(cell[("loss", "0", n, h)]["delivered_mean"]) == 100.0
+    assert float(cell[("loss", "0", "3", "1")]["kbps_mean"]) > float(cell[("loss", "0", "3", "0")]["kbps_mean"])
+    report = (out / "links_report.md").read_text()
+    # a sentence chosen by the numbers: no keyframe arrives at P = 1, so the teammate share falls
+    assert "Team of 3, relay 0: teammate % is lower at P = 1 than on the unlimited link" in report
+    assert (out / "links.png").stat().st_size > 10_000
+    assert json.loads((out / "links_summary.json").read_text())["teams"] == [2, 3]

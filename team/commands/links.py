@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
 from pathlib import Path
 
+from sim.dataset import open_dataset
 from team.commands.options import add_quiet, int_list, positive
 from team.experiments.links_study import LinksScale, links_study
 from team.links import CommsError
@@ -30,8 +32,14 @@ def cmd_links(args) -> int:
     start = time.perf_counter()
     scale = LinksScale(teams=tuple(args.teams), ranges=_numbers("--ranges")(args.ranges),
                        losses=_numbers("--losses")(args.losses), relays=tuple(args.relays), walls=not args.no_walls,
-                       period=args.period, seeds=args.seeds, datasets=args.datasets, frames=args.frames)
-    out = links_study(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet)
+                       period=args.period, seeds=args.seeds, datasets=args.datasets,
+                       frames=args.frames or LinksScale().frames)
+    dataset = open_dataset(args.dataset) if args.dataset else None
+    queries = open_dataset(args.queries) if args.queries else None
+    if dataset is not None and args.frames is None:
+        scale = dataclasses.replace(scale, frames=dataset.frames)
+    out = links_study(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet, dataset=dataset,
+                      queries=queries)
     timings = json.loads((out / "timings.json").read_text())
     print(f"links studied in {time.perf_counter() - start:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in timings.items())}): "
           f"{out / 'links_report.md'}, {out / 'links.png'}, {out / 'links_cells.csv'}")
@@ -56,9 +64,12 @@ def add_commands(sub) -> None:
     p.add_argument("--seeds", type=positive("--seeds"), default=d.seeds, help=f"learning seeds (default {d.seeds})")
     p.add_argument("--datasets", type=positive("--datasets"), default=d.datasets,
                    help=f"training datasets, each with a query dataset (default {d.datasets})")
-    p.add_argument("--frames", type=positive("--frames"), default=d.frames,
-                   help=f"frames per training dataset and rounds per run (default {d.frames})")
+    p.add_argument("--frames", type=positive("--frames"), default=None,
+                   help=f"frames per training dataset and rounds per run (default {d.frames}, or the --dataset's)")
+    p.add_argument("--dataset", default=None, help="study this dataset instead of recording one (with --queries)")
+    p.add_argument("--queries", default=None, metavar="QUERY_DATASET",
+                   help="the --dataset's held-out query dataset (recorded with another seed)")
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS,
                    help=f"worker processes (default {DEFAULT_JOBS}: all cores)")
     add_quiet(p)
-    p.set_defaults(func=cmd_links, paths=("out",))
+    p.set_defaults(func=cmd_links, paths=("out", "dataset", "queries"))

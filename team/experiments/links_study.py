@@ -29,6 +29,7 @@ import numpy as np
 from common.files import write_csv, write_json, write_text
 from team.experiments.compare import _interval
 from team.experiments.plots import plt, save_atomic
+from team.experiments.queries import QUERY_STRIDE, QuerySet
 from team.experiments.report import LEVEL, _fmt, _jsonable, _signed
 from team.experiments.reproduce import ensure_dataset, training_dirs
 from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
@@ -89,18 +90,17 @@ def _comms(term: str, relay: int) -> str:
     return parse_comms(f"{term},relay={relay}" if relay else term).text()
 
 
-def plan(scale: LinksScale, out: Path) -> list:
-    """Every run; ``tags``: dataset, axis (``none``, ``range``, ``loss``, ``walls``),
-    value, relay."""
+def plan(scale: LinksScale, queries: dict) -> list:
+    """Every run; ``queries``: per dataset index, its query dataset's path; ``tags``:
+    dataset, axis (``none``, ``range``, ``loss``, ``walls``), value, relay."""
     specs = []
-    for d in training_dirs(scale.datasets, scale.dataset_seed):
-        k = d["index"]
-        queries = str(Path(out) / d["queries"])
+    for k, q in sorted(queries.items()):
+        queries_path = str(q)
         for n in scale.teams:
             for s in range(scale.seeds):
                 def add(name, comms, axis, value, relay):
                     specs.append(RunSpec(f"{name}_d{k}_n{n}_s{s}", team_of(n), scale.period, s, scale.frames,
-                                         queries=queries, comms=comms,
+                                         queries=queries_path, comms=comms,
                                          tags={"dataset": k, "axis": axis, "value": value, "relay": relay}))
                 for h in scale.relays:
                     # the unlimited link: no --comms, or only relaying (all its relays are duplicates)
@@ -336,19 +336,32 @@ CELL_COLUMNS = ["axis", "value", "team_size", "relay", "samples"] + [f"{k}_{x}" 
                                                                       for x in ("mean", "lo", "hi")]
 
 
-def links_study(out: Path, scale: LinksScale, jobs: int = 2, progress: bool = True) -> Path:
-    """Record (or reuse) the datasets, run every spec (resumably), write the CSV, figure,
-    summary and report into ``out``."""
+def links_study(out: Path, scale: LinksScale, jobs: int = 2, progress: bool = True, dataset=None,
+                queries=None) -> Path:
+    """Record (or reuse) ``scale.datasets`` training datasets and their query datasets in
+    ``out`` (or use the given ``dataset`` and its held-out ``queries``, both opened
+    datasets), run every spec (resumably), write the CSV, figure, summary and report."""
     scale.validate()
+    if (dataset is None) != (queries is None):
+        raise SweepError("--dataset and --queries go together: a study needs held-out queries for its dataset")
     out = prepare_out(Path(out), "links")
-    specs = plan(scale, out)
     timings = {"datasets": 0.0}
-    training = {}
-    for d in training_dirs(scale.datasets, scale.dataset_seed):
-        training[d["index"]], t = ensure_dataset(out / d["train"], scale.frames, seed=d["seed"], progress=progress)
-        _, t2 = ensure_dataset(out / d["queries"], max(1, scale.frames // 2), seed=d["query_seed"],
-                               progress=progress)
-        timings["datasets"] += t + t2
+    training, query_dirs = {}, {}
+    if dataset is not None:
+        if scale.frames > dataset.frames:
+            raise SweepError(f"--frames {scale.frames}: the dataset {dataset.path} has {dataset.frames} frames")
+        for n in scale.teams:
+            QuerySet(queries, team_of(n), QUERY_STRIDE, training=dataset)  # held out, with every robot: checked now
+        training[0], query_dirs[0] = dataset, queries.path
+    else:
+        for d in training_dirs(scale.datasets, scale.dataset_seed):
+            k = d["index"]
+            training[k], t = ensure_dataset(out / d["train"], scale.frames, seed=d["seed"], progress=progress)
+            _, t2 = ensure_dataset(out / d["queries"], max(1, scale.frames // 2), seed=d["query_seed"],
+                                   progress=progress)
+            query_dirs[k] = out / d["queries"]
+            timings["datasets"] += t + t2
+    specs = plan(scale, query_dirs)
     start = time.perf_counter()
     results = {}
     for k, ds in training.items():
@@ -356,6 +369,7 @@ def links_study(out: Path, scale: LinksScale, jobs: int = 2, progress: bool = Tr
                                  progress=progress, desc=f"links (dataset {k + 1} of {len(training)})"))
     timings["runs"] = time.perf_counter() - start
     nb = study_numbers(results, specs, scale)
+    nb["datasets"] = len(training)
     plot_study(nb, out / "links.png")
     rows = [{"axis": c["axis"], "value": "" if c["value"] is None else ("inf" if c["value"] == UNLIMITED
                                                                           else f"{c['value']:g}"),
