@@ -34,7 +34,7 @@ from team.experiments.report import LEVEL, _fmt, _jsonable, _signed
 from team.experiments.reproduce import ensure_dataset, training_dirs
 from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
 from team.experiments.worth import run_measures
-from team.links import parse_comms
+from team.links import CommsError, parse_comms
 
 STUDY_SEED = 2011  # the study's own bootstrap stream: fixed, so the report is reproducible
 UNLIMITED = math.inf
@@ -74,12 +74,13 @@ class LinksScale:
                              ("--relays", self.relays)):
             if len(set(values)) != len(values):
                 raise SweepError(f"{name} lists a value twice: give each once")
-        for r in self.ranges:
-            parse_comms(f"range={r}")
-        for p in self.losses:
-            parse_comms(f"loss={p}")
-        for h in self.relays:
-            parse_comms(f"relay={h}")
+        for option, key, values in (("--ranges", "range", self.ranges), ("--losses", "loss", self.losses),
+                                    ("--relays", "relay", self.relays)):
+            for v in values:
+                try:
+                    parse_comms(f"{key}={v}")
+                except CommsError as exc:
+                    raise SweepError(f"{option} {v:g}: {str(exc).split(': ', 1)[1]}") from None
         if self.period <= 0 or self.seeds <= 0 or self.datasets <= 0 or self.frames <= 0:
             raise SweepError("--period, --seeds, --datasets and --frames must be positive")
 
