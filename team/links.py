@@ -285,6 +285,7 @@ class LinkedBus:
         self._bad = {}                   # link (a, b), a < b in member order -> Gilbert-Elliott bad state
         self._pairs = [(a, b) for i, a in enumerate(self.members) for b in self.members[i + 1:]]
         self._walls_cache = {}
+        self._points = (None, {})          # (round, {robot id: camera point}) of the last round asked
         self.transmitted = dict.fromkeys(self.members, 0)
         self.bytes_transmitted = dict.fromkeys(self.members, 0)
         self.queue_drops = dict.fromkeys(self.members, 0)
@@ -356,13 +357,20 @@ class LinkedBus:
             if budget is not None and not queue:  # an idle sender saves up no more than a round's budget
                 self._credit[sender] = min(self._credit[sender], budget)
 
+    def _point(self, rid: int, round_: int):
+        if self._points[0] != round_:
+            self._points = (round_, {})
+        points = self._points[1]
+        if rid not in points:
+            points[rid] = self.places.point(rid, round_)
+        return points[rid]
+
     def _walls(self, a: int, b: int, round_: int) -> int:
         key = (round_, min(a, b), max(a, b))
         if key not in self._walls_cache:
             if len(self._walls_cache) > 4096:
                 self._walls_cache.clear()
-            pa, pb = self.places.point(a, round_), self.places.point(b, round_)
-            self._walls_cache[key] = self.places.walls.crossings(pa, pb)
+            self._walls_cache[key] = self.places.walls.crossings(self._point(a, round_), self._point(b, round_))
         return self._walls_cache[key]
 
     def _transmit(self, index: int, message, size: int, round_: int) -> None:
@@ -374,7 +382,7 @@ class LinkedBus:
         for r in self._recipients(message):
             if spec.needs_places:
                 a, b = robot_id(sender), robot_id(r)
-                distance = float(np.linalg.norm(self.places.point(a, round_) - self.places.point(b, round_)))
+                distance = math.dist(self._point(a, round_), self._point(b, round_))
                 if spec.range is not None and distance > spec.range:
                     self._fates.append((index, r, RANGE, -1))
                     continue

@@ -15,6 +15,12 @@ Each round, in this order (DESIGN.md, "The team"):
    each robot also broadcasts a digest of its memory (after its keyframes); digests are
    delivered the next round too, to the strategies, before they choose.
 
+With a link model (``TeamConfig.comms``, ``--comms SPEC``: :mod:`team.links`) the bus
+decides, per message and recipient, whether and when it arrives (range, walls, loss,
+bursts, latency, bandwidth), and a robot may forward what it received the same round
+(``relay=H``, after step 4). Without one, the bus is the paper's: all-to-all, next round,
+lossless. Either way every delivery's fate is recorded (``bus.fate_log()``).
+
 A blind robot has no camera: it does steps 2-4 only. Addressed keyframes go to the
 teammates alive in the round; what is sent to a robot that is dead (or not yet joined)
 in the next round is lost, as its copy of a broadcast is.
@@ -23,7 +29,8 @@ Observers (:class:`TeamObserver`) see each memory input, each keyframe message a
 sent, and the end of each round; they measure, they never change learning. A team
 without observers pays nothing for them.
 
-Randomness: child 1 of the run seed is the team's (child 0 is the simulation's); within
+Randomness: child 1 of the run seed is the team's (child 0 is the simulation's, child 3
+the link model's); within
 it each robot has a stream keyed by its id, split into its memory's start nodes and its
 choice of cluster (the only stream a strategy draws from), so adding a robot changes no
 other robot's randomness.

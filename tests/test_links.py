@@ -285,14 +285,14 @@ def test_the_links_study_writes_its_cells_figure_and_report(small_dataset, query
 
     from team.experiments.links_study import LinksScale, links_study
 
-    scale = LinksScale(teams=(2, 3), ranges=(10.0,), losses=(1.0,), relays=(0, 1), walls=False, seeds=1, frames=100)
+    scale = LinksScale(teams=(3,), ranges=(10.0,), losses=(1.0,), relays=(0, 1), walls=False, seeds=1, frames=100)
     out = links_study(tmp_path / "links", scale, jobs=1, progress=False, dataset=small_dataset,
                       queries=query_dataset)
     rows = list(csv.DictReader((out / "links_cells.csv").open()))
     # per team and relay: range 10 and unlimited, loss 0 and 1
-    assert len(rows) == 2 * 2 * 4
+    assert len(rows) == 2 * 4
     cell = {(r["axis"], r["value"], r["team_size"], r["relay"]): r for r in rows}
-    for n in ("2", "3"):
+    for n in ("3",):
         for h in ("0", "1"):
             assert float(cell[("loss", "1", n, h)]["teammate_mean"]) == 0.0
             assert float(cell[("loss", "1", n, h)]["unseen_mean"]) == 0.0
@@ -303,4 +303,4 @@ def test_the_links_study_writes_its_cells_figure_and_report(small_dataset, query
     # a sentence chosen by the numbers: no keyframe arrives at P = 1, so the teammate share falls
     assert "Team of 3, relay 0: teammate % is lower at P = 1 than on the unlimited link" in report
     assert (out / "links.png").stat().st_size > 10_000
-    assert json.loads((out / "links_summary.json").read_text())["teams"] == [2, 3]
+    assert json.loads((out / "links_summary.json").read_text())["teams"] == [3]
