@@ -108,8 +108,8 @@ def _places(xs: dict, rounds: int, fps: float = 10.0) -> Places:
     return Places({r: np.tile([x, 0.0, 0.0], (rounds, 1)) for r, x in xs.items()}, fps)
 
 
-def _team(comms="", team=(1, 2, 3), rounds=120, period=5, seed=0, xs=None):
-    config = TeamConfig(team=team, period=period, rounds=rounds, seed=seed, comms=comms)
+def _team(comms="", team=(1, 2, 3), rounds=120, period=5, seed=0, xs=None, events=()):
+    config = TeamConfig(team=team, period=period, rounds=rounds, seed=seed, comms=comms, events=events)
     log = MessageLog()
     places = _places(xs or {r: 10.0 * k for k, r in enumerate(team)}, rounds)
     t = Team(config, observers=[log], places=places)
@@ -304,3 +304,19 @@ def test_the_links_study_writes_its_cells_figure_and_report(small_dataset, query
     assert "Team of 3, relay 0: teammate % is lower at P = 1 than on the unlimited link" in report
     assert (out / "links.png").stat().st_size > 10_000
     assert json.loads((out / "links_summary.json").read_text())["teams"] == [3]
+
+
+def test_a_dead_robot_gets_nothing_and_its_queue_is_lost_and_the_fates_still_add_up():
+    events = ((40, 2, "kill"), (60, 3, "join"))
+    for comms in ("", "bandwidth=20000,queue=3,latency=2"):
+        team, msgs = _team(comms, period=2, rounds=120, events=events)
+        members = [r.name for r in team.robots]
+        log = team.bus.fate_log()
+        assert len(log) == sum(len(_recipients(m, members)) for m in msgs)
+        dead = [(msgs[i], r) for i, r, fate, _ in log if fate == "dead"]
+        assert any(r == "robot2" for _, r in dead) and any(r == "robot3" for _, r in dead)
+        delivered = [(i, r, rnd) for i, r, fate, rnd in log if fate == "delivered"]
+        assert not [1 for _, r, rnd in delivered if r == "robot2" and rnd >= 40]
+        assert not [1 for _, r, rnd in delivered if r == "robot3" and rnd < 60]
+        if comms:  # what robot 2 had queued when it died never went out
+            assert any(m.sender == "robot2" for m, _ in dead)
