@@ -229,7 +229,9 @@ class Places:
     """Where each robot is in each round, for the link model: poses (x, y, yaw) per robot
     id, from a recording (``wrap``: a looped replay) or growing with a live run; ``fps``
     rounds per second; ``walls`` a :class:`sim.radio.WallCounter` (or anything with
-    ``camera_point(id, pose)`` and ``crossings(a, b)``), needed for ``walls=on`` only."""
+    ``camera_point(id, pose)`` and ``crossings(a, b)``), needed for ``walls=on`` only.
+    Distances are between camera points in space with ``walls`` (robots on two floors are
+    that far apart), else between the robots' (x, y) in the plane."""
 
     def __init__(self, poses: dict, fps: float, walls=None, wrap: bool = False):
         self.poses = poses

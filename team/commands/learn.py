@@ -30,6 +30,10 @@ def _say_where(out: Path, result: dict, seconds: float) -> None:
     for r in result["robots"]:
         if r["blind"]:
             print(f"blind robot: {r['nodes']} nodes, composition {r['composition']}")
+    if "links" in result:
+        totals = result["links"]["totals"]
+        print(f"links ({result['links']['spec']}): " + ", ".join(f"{n} {k}" for k, n in totals.items() if n)
+              + f" of {sum(totals.values())} deliveries")
     figures = (f"; figures: {out}/robot<i>_memory.png, robot<i>_keyframes.png, share_over_rounds.png"
                if result["run"]["figures"] else "")
     print(f"results in {out}/result.json{figures}")
