@@ -1,0 +1,11 @@
+"""Robots as separate processes over eclipse-zenoh (``robot-team robot`` and ``robot-team net``).
+
+- :mod:`team.net.wire`: the versioned binary message format, its HMAC and its validation;
+- :mod:`team.net.robot`: one robot's process (a :class:`team.team.Robot` learning Algorithm 2,
+  keyframes over zenoh, liveliness, checkpoints, lockstep or free-running);
+- :mod:`team.net.launcher`: ``net``: one process per robot on loopback, faults, and the run
+  directory gathered in ``learn``'s format.
+
+``wire`` and ``robot`` import only the algorithm (``team.team``) and below; the launcher
+sits beside the experiments (it writes a run directory through ``team.experiments.run``).
+"""

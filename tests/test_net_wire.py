@@ -1,0 +1,109 @@
+"""The zenoh wire format: encoding, authentication and every rejection reason (pure functions)."""
+
+import numpy as np
+import pytest
+
+from team.net import wire
+
+RUN = bytes(range(16))
+KEY = b"k" * 32
+TEAM = (1, 2, 3)
+SOURCES = ("robot1", "robot2", "robot3", "noise")
+
+
+def _keyframe(sender=2, seq=5, prov=(0.1, 0.6, 0.2, 0.1), image=None, **kw):
+    image = np.linspace(0, 1, 4800, dtype="<f4").tobytes() if image is None else image
+    msg = wire.keyframe(RUN, sender, 0, seq, 14, SOURCES, prov, image)
+    if kw:
+        msg = wire.WireMessage(**{**msg.__dict__, **kw})
+    return msg
+
+
+def _decode(data, key=KEY, key_sender=2):
+    return wire.decode(data, key, run_id=RUN, key_sender=key_sender, team=TEAM, sources=SOURCES)
+
+
+def _reason(data, **kw):
+    with pytest.raises(wire.Rejected) as exc:
+        _decode(data, **kw)
+    return exc.value.reason
+
+
+def test_round_trip_keeps_every_field_and_the_exact_bytes():
+    msg = _keyframe()
+    back = _decode(wire.encode(msg, KEY))
+    assert back == msg
+    assert back.pixels == msg.pixels and back.provenance == (0.1, 0.6, 0.2, 0.1)
+    m = _decode(wire.encode(wire.marker(RUN, 2, 3, 9, 77, 4), KEY))
+    assert (m.kind, m.incarnation, m.seq, m.round, m.count) == (wire.MARKER, 3, 9, 77, 4)
+    h = _decode(wire.encode(wire.hello(RUN, 2, 0, 1, True), KEY))
+    assert h.kind == wire.HELLO and h.ready
+
+
+def test_each_bad_message_is_rejected_with_its_reason():
+    good = wire.encode(_keyframe(), KEY)
+    assert _reason(b"\0" * (wire.MAX_MESSAGE_BYTES + 1)) == "size"
+    assert _reason(good[:20]) == "malformed"
+    assert _reason(b"XXXX" + good[4:]) == "malformed"
+    assert _reason(good[:4] + bytes([9]) + good[5:]) == "version"
+    assert _reason(good, key=b"x" * 32) == "auth"                      # without the team key
+    assert _reason(good[:-40] + bytes(8) + good[-32:]) == "auth"       # tampered pixels
+    assert _reason(good, key_sender=3) == "sender"                     # forged: key of robot 3
+    assert _reason(good, key_sender=None) == "sender"
+    assert _reason(wire.encode(_keyframe(sender=9), KEY), key_sender=9) == "sender"   # not in the team
+    other_run = wire.WireMessage(**{**_keyframe().__dict__, "run_id": bytes(16)})
+    assert _reason(wire.encode(other_run, KEY)) == "run"
+    assert _reason(wire.encode(_keyframe(shape=(80, 60)), KEY)) == "shape"
+    assert _reason(wire.encode(_keyframe(image=b"\0" * 100), KEY)) == "shape"
+    assert _reason(wire.encode(_keyframe(dtype=7), KEY)) == "dtype"
+    assert _reason(wire.encode(_keyframe(sources=("robot1", "noise"), provenance=(0.5, 0.5)), KEY)) == "sources"
+    assert _reason(wire.encode(_keyframe(prov=(0.5, 0.6, 0.0, 0.0)), KEY)) == "provenance"
+    assert _reason(wire.encode(_keyframe(prov=(1.2, -0.2, 0.0, 0.0)), KEY)) == "provenance"
+    assert _reason(wire.encode(_keyframe(prov=(float("nan"), 0.5, 0.5, 0.0)), KEY)) == "provenance"
+    nan = np.full(4800, 0.5, dtype="<f4")
+    nan[17] = np.nan
+    assert _reason(wire.encode(_keyframe(image=nan.tobytes()), KEY)) == "pixels"
+    assert _reason(wire.encode(_keyframe(image=np.full(4800, 1.5, "<f4").tobytes()), KEY)) == "pixels"
+    assert _reason(wire.encode(_keyframe(kind=9), KEY)) == "kind"
+    bad_marker = wire.WireMessage(**{**wire.marker(RUN, 2, 0, 1, 1, 0).__dict__, "extra": b"12345"})
+    assert _reason(wire.encode(bad_marker, KEY)) == "malformed"
+
+
+def test_truncated_headers_signed_with_the_key_are_malformed_not_a_crash():
+    good = wire.encode(_keyframe(), KEY)
+    import hashlib
+    import hmac
+    for cut in range(wire._FIXED.size, len(good) - 32, 97):
+        data = good[:cut]
+        assert _reason(data + hmac.new(KEY, data, hashlib.sha256).digest()) == "malformed"
+
+
+def test_receiver_drops_duplicates_replays_and_old_incarnations_and_counts_them():
+    rx = wire.Receiver(KEY, RUN, TEAM, SOURCES, me=1)
+    key = wire.key_expr(RUN, "keyframe", 2)
+    first = wire.encode(_keyframe(seq=5), KEY)
+    assert rx.accept(key, first) is not None
+    assert rx.accept(key, first) is None                       # duplicate
+    assert rx.accept(key, wire.encode(_keyframe(seq=4), KEY)) is None   # older
+    assert rx.accept(key, wire.encode(_keyframe(seq=6), KEY)) is not None
+    restarted = wire.encode(wire.WireMessage(**{**_keyframe(seq=0).__dict__, "incarnation": 1}), KEY)
+    assert rx.accept(key, restarted) is not None               # a new incarnation starts its own sequence
+    assert rx.accept(key, wire.encode(_keyframe(seq=7), KEY)) is None   # the old incarnation is gone
+    assert rx.accept(wire.key_expr(RUN, "keyframe", 3), first) is None  # forged sender
+    assert rx.accept(key, b"garbage") is None
+    assert rx.rejected["replay"] == 3 and rx.rejected["sender"] == 1 and rx.rejected["malformed"] == 1
+    assert rx.accepted["keyframe"] == 3
+    assert sum(rx.rejected.values()) == 5
+
+
+def test_key_file(tmp_path):
+    from common.errors import InputError
+    p = tmp_path / "key"
+    p.write_text("ab" * 32 + "\n")
+    assert wire.read_key_file(p) == bytes([0xab]) * 32
+    p.write_text("abc")
+    with pytest.raises(InputError, match="not a team key"):
+        wire.read_key_file(p)
+    p.write_text("ab" * 8)
+    with pytest.raises(InputError, match="32 bytes"):
+        wire.read_key_file(p)
