@@ -19,7 +19,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from common.errors import InputError  # noqa: E402
-from team.commands import data, experiments, learn, query  # noqa: E402
+from team.commands import data, experiments, learn, net, query  # noqa: E402
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -38,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_commands(sub)
     experiments.add_commands(sub)
     query.add_commands(sub)
+    net.add_commands(sub)
     return parser
 
 

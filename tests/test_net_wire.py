@@ -47,7 +47,7 @@ def test_each_bad_message_is_rejected_with_its_reason():
     assert _reason(b"XXXX" + good[4:]) == "malformed"
     assert _reason(good[:4] + bytes([9]) + good[5:]) == "version"
     assert _reason(good, key=b"x" * 32) == "auth"                      # without the team key
-    assert _reason(good[:-40] + bytes(8) + good[-32:]) == "auth"       # tampered pixels
+    assert _reason(good[:-60] + b"\xff" * 8 + good[-52:]) == "auth"   # tampered pixels
     assert _reason(good, key_sender=3) == "sender"                     # forged: key of robot 3
     assert _reason(good, key_sender=None) == "sender"
     assert _reason(wire.encode(_keyframe(sender=9), KEY), key_sender=9) == "sender"   # not in the team

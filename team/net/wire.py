@@ -22,10 +22,12 @@ Every message is one zenoh payload, authenticated with the run's team key::
     ...     4     extra bytes X, u32; then X bytes (a marker's or hello's fields, see below)
     end-32  32    HMAC-SHA256 over every byte before it, keyed with the team key
 
-A round marker (kind 2) says "robot ``sender`` finished round ``round``"; its extra bytes
-are the u32 number of keyframes it sent in that round. A hello (kind 3) announces a robot
-before round 0; its extra bytes are a u8 "ready" flag (it has heard every teammate). Both
-carry no sources, provenance or pixels.
+A keyframe's extra bytes are the u64 time it was sent (ns since the epoch; for the delivery
+latency on one machine). A round marker (kind 2) says "robot ``sender`` finished round
+``round``"; its extra bytes are the u32 number of keyframes it sent in that round and the
+u64 time sent. A hello (kind 3) announces a robot before round 0; its extra bytes are a u8
+"ready" flag (it has heard every teammate). Markers and hellos carry no sources,
+provenance or pixels.
 
 :func:`decode` checks a received payload in this order and raises :class:`Rejected` with
 one of :data:`REASONS` at the first failure: ``size`` (over :data:`MAX_MESSAGE_BYTES`),
@@ -66,6 +68,8 @@ MAX_SOURCES = 64
 
 _FIXED = struct.Struct("<4sBB16sHIQQBHHB")   # magic .. number of sources
 _U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_MARKER_EXTRA = struct.Struct("<IQ")
 
 REASONS = ("size", "malformed", "version", "auth", "run", "sender", "kind", "shape", "dtype", "sources",
            "provenance", "pixels", "replay")
@@ -114,7 +118,14 @@ class WireMessage:
     @property
     def count(self) -> int:
         """A marker's number of keyframes sent in its round."""
-        return _U32.unpack(self.extra)[0]
+        return _MARKER_EXTRA.unpack(self.extra)[0]
+
+    @property
+    def sent_ns(self) -> int:
+        """When a keyframe or marker was sent (ns since the epoch)."""
+        if self.kind == KEYFRAME:
+            return _U64.unpack(self.extra)[0]
+        return _MARKER_EXTRA.unpack(self.extra)[1]
 
     @property
     def ready(self) -> bool:
@@ -137,13 +148,15 @@ def encode(msg: WireMessage, key: bytes) -> bytes:
     return data + hmac.new(key, data, hashlib.sha256).digest()
 
 
-def keyframe(run_id, sender, incarnation, seq, round_, sources, provenance, image: bytes) -> WireMessage:
+def keyframe(run_id, sender, incarnation, seq, round_, sources, provenance, image: bytes,
+             sent_ns: int = 0) -> WireMessage:
     return WireMessage(KEYFRAME, run_id, sender, incarnation, seq, round_, tuple(sources),
-                       tuple(float(p) for p in provenance), (FRAME_SHAPE[0], FRAME_SHAPE[1]), DTYPE_F32LE, image)
+                       tuple(float(p) for p in provenance), (FRAME_SHAPE[0], FRAME_SHAPE[1]), DTYPE_F32LE, image,
+                       _U64.pack(sent_ns))
 
 
-def marker(run_id, sender, incarnation, seq, round_, count: int) -> WireMessage:
-    return WireMessage(MARKER, run_id, sender, incarnation, seq, round_, extra=_U32.pack(count))
+def marker(run_id, sender, incarnation, seq, round_, count: int, sent_ns: int = 0) -> WireMessage:
+    return WireMessage(MARKER, run_id, sender, incarnation, seq, round_, extra=_MARKER_EXTRA.pack(count, sent_ns))
 
 
 def hello(run_id, sender, incarnation, seq, ready: bool) -> WireMessage:
@@ -207,14 +220,16 @@ def decode(payload: bytes, key: bytes, *, run_id: bytes, key_sender: int | None,
     if kind == KEYFRAME:
         _check_keyframe(msg, sources)
     elif kind == MARKER:
-        if n_src or n_pix or dtype != DTYPE_NONE or (h, w) != (0, 0) or len(extra) != 4:
-            raise Rejected("malformed", "a round marker carries only its keyframe count")
+        if n_src or n_pix or dtype != DTYPE_NONE or (h, w) != (0, 0) or len(extra) != _MARKER_EXTRA.size:
+            raise Rejected("malformed", "a round marker carries only its keyframe count and time")
     elif n_src or n_pix or dtype != DTYPE_NONE or (h, w) != (0, 0) or extra not in (b"\x00", b"\x01"):
         raise Rejected("malformed", "a hello carries only its ready flag")
     return msg
 
 
 def _check_keyframe(msg: WireMessage, sources: tuple) -> None:
+    if len(msg.extra) != _U64.size:
+        raise Rejected("malformed", "a keyframe's extra bytes are its send time")
     if msg.shape != (FRAME_SHAPE[0], FRAME_SHAPE[1]):
         raise Rejected("shape", f"{msg.shape[0]}x{msg.shape[1]}, a keyframe is {FRAME_SHAPE[0]}x{FRAME_SHAPE[1]}")
     if msg.dtype != DTYPE_F32LE:

@@ -1,0 +1,140 @@
+"""``robot`` (one robot as its own process over zenoh) and ``net`` (a team of them on
+loopback, with real faults, gathered into a run directory like ``learn``'s)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from common.errors import InputError
+from sim.dataset import open_dataset
+from team.commands.options import add_quiet, int_list, positive, whole
+from team.experiments.run import RunOptions, check_run_dir
+from team.team import TeamConfig
+
+
+def _endpoints(text: str | None, option: str) -> list:
+    if not text:
+        return []
+    out = [e.strip() for e in text.split(",") if e.strip()]
+    for e in out:
+        proto, sep, rest = e.partition("/")
+        host, colon, port = rest.rpartition(":")
+        if proto not in ("tcp", "udp", "tls", "quic") or not sep or not colon or not port.isdigit() or not host:
+            raise InputError(f"{option} {e!r} is not a zenoh endpoint: write e.g. tcp/127.0.0.1:7447")
+    return out
+
+
+def cmd_robot(args) -> int:
+    from team.net import wire
+    from team.net.robot import NetRobot, dataset_frames
+    key = wire.read_key_file(args.key_file)
+    ds = open_dataset(args.dataset)
+    rounds = args.rounds if args.rounds is not None else ds.frames
+    camera = args.camera if args.camera is not None else args.id
+    frames, fps = dataset_frames(ds, camera, rounds, args.loop)
+
+    def say(line):
+        print(line, flush=True)
+
+    robot = NetRobot(robot_id=args.id, team=tuple(args.team), frames=frames, period=args.period, seed=args.seed,
+                     rounds=rounds, key=key, out=Path(args.out), listen=_endpoints(args.listen, "--listen"),
+                     connect=_endpoints(args.connect, "--connect"), lockstep=args.lockstep,
+                     realtime_fps=fps if args.realtime else None, checkpoint_every=args.checkpoint_every,
+                     incarnation=args.incarnation, frame_skip=args.frame_skip, hold_at=args.hold_at, say=say)
+    robot.run()
+    say(f"robot {args.id} done: {robot.next_round} rounds; sent {robot.sent}; received {robot.receiver.accepted}; "
+        f"rejected {sum(robot.receiver.rejected.values())}; memory in {args.out}/{robot.robot.name}_memory.npz")
+    return 0
+
+
+def cmd_net(args) -> int:
+    from team.net.launcher import (Launcher, check_faults, gather, make_key_file, parse_faults, remove_work,
+                                   work_dir)
+    from team.net import wire
+    ds = open_dataset(args.dataset)
+    rounds = args.rounds if args.rounds is not None else ds.frames
+    config = TeamConfig(team=tuple(args.team), period=args.period, seed=args.seed, rounds=rounds)
+    config.validate()
+    from team.sources import DatasetSource
+    DatasetSource(ds, config.team, rounds, loop=args.loop)  # the team and rounds fit the dataset (one line if not)
+    kills = parse_faults(args.kill, "--kill", config.team, rounds)
+    resumes = parse_faults(args.resume, "--resume", config.team, rounds)
+    check_faults(kills, resumes, config.team)
+    out = Path(args.out)
+    check_run_dir(out, replace=args.force)
+    if args.key_file:
+        wire.read_key_file(args.key_file)
+    work = work_dir(out)
+    try:
+        key_file = Path(args.key_file).resolve() if args.key_file else make_key_file(work)
+        start = time.perf_counter()
+        launcher = Launcher(dataset=ds.path, team=config.team, period=args.period, seed=args.seed, rounds=rounds,
+                            loop=args.loop, work=work, key_file=key_file, lockstep=args.lockstep,
+                            realtime=args.realtime, checkpoint_every=args.checkpoint_every, kills=kills,
+                            resumes=resumes, frame_skip=args.frame_skip, timeout=args.timeout,
+                            say=lambda line: print(line, flush=True), echo_every=10 ** 9 if args.quiet else 100)
+        launcher.run()
+        result = gather(config, ds, args.loop, work, out, launcher, RunOptions(figures=not args.no_figures),
+                        replace=args.force)
+        seconds = time.perf_counter() - start
+    finally:
+        if not args.keep_work:
+            remove_work(work)
+    rejected = {name: sum(r["messages_rejected"].values()) for name, r in result["net"]["robots"].items()}
+    print(f"{rounds} rounds over zenoh ({result['net']['mode']}) in {seconds:.1f} s; share %: team "
+          f"{result['team_share_percent']:.1f}; rejected messages {rejected}")
+    print(f"results in {out}/result.json")
+    return 0
+
+
+def _common(p):
+    p.add_argument("--team", type=int_list("--team"), default=[1, 2, 3, 4, 5], help="robot ids (default 1,2,3,4,5)")
+    p.add_argument("--period", type=positive("--period"), default=15, help="rounds between keyframe broadcasts (default 15)")
+    p.add_argument("--seed", type=whole("--seed", 0), default=0, help="run seed (default 0)")
+    p.add_argument("--rounds", type=positive("--rounds"), default=None, help="rounds to run (default: the dataset's frames)")
+    p.add_argument("--loop", action="store_true", help="replay the recorded patrol again for runs longer than it")
+    p.add_argument("--frame-skip", action="store_true", help="the paper's optional frame skipping")
+    p.add_argument("--lockstep", action="store_true",
+                   help="a round advances when every live robot has published the previous one "
+                        "(with no fault: byte-identical memories to 'learn')")
+    p.add_argument("--realtime", action="store_true", help="free-running at the dataset's fps (default: as fast as it can)")
+    p.add_argument("--checkpoint-every", type=positive("--checkpoint-every"), default=100,
+                   help="rounds between checkpoints (default 100)")
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("robot", help="run one robot as its own process over zenoh")
+    p.add_argument("--id", type=positive("--id"), required=True, help="this robot's id (one of --team)")
+    p.add_argument("--dataset", required=True, help="dataset directory (from 'robot-team dataset')")
+    _common(p)
+    p.add_argument("--out", required=True, help="directory for this robot's memory, report and checkpoints")
+    p.add_argument("--listen", default=None, metavar="ENDPOINT", help="zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447")
+    p.add_argument("--connect", default=None, metavar="ENDPOINT,...", help="teammates' endpoints, e.g. tcp/10.0.0.2:7447")
+    p.add_argument("--key-file", required=True, help="the team key (64 hex characters; 'net' makes one per run)")
+    p.add_argument("--incarnation", type=whole("--incarnation", 0), default=0,
+                   help="0 starts afresh; K > 0 resumes from the checkpoint in --out as incarnation K")
+    p.add_argument("--camera", type=positive("--camera"), default=None, help="the dataset robot whose frames it sees (default --id)")
+    p.add_argument("--hold-at", type=whole("--hold-at", 0), default=None, help=argparse_suppress())
+    p.set_defaults(func=cmd_robot, paths=("dataset", "out", "key_file"))
+
+    p = sub.add_parser("net", help="run a team as one zenoh process per robot on loopback (faults, lockstep)")
+    p.add_argument("dataset", help="dataset directory (from 'robot-team dataset')")
+    _common(p)
+    p.add_argument("--out", required=True, help="run directory to write (the format 'learn' writes)")
+    p.add_argument("--force", action="store_true", help="replace an earlier run at --out (only a run directory)")
+    p.add_argument("--kill", default=None, metavar="ID@ROUND,...", help="SIGKILL that robot's process when it reaches that round")
+    p.add_argument("--resume", default=None, metavar="ID@ROUND,...",
+                   help="restart a killed robot from its last checkpoint when a teammate reaches that round")
+    p.add_argument("--key-file", default=None, help="the team key to use (default: a fresh one for the run)")
+    p.add_argument("--timeout", type=positive("--timeout"), default=1800, help="seconds before the run is given up (default 1800)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--keep-work", action="store_true", help="keep the robots' work directory (logs, checkpoints)")
+    add_quiet(p)
+    p.set_defaults(func=cmd_net, paths=("dataset", "out", "key_file"))
+
+
+def argparse_suppress():
+    import argparse
+    return argparse.SUPPRESS
+

@@ -1,0 +1,450 @@
+"""``robot-team net``: one ``robot-team robot`` process per robot on loopback, real faults,
+and the run directory gathered in the format ``learn`` writes.
+
+Each robot listens on its own free TCP port of 127.0.0.1 (chosen by a bind test) and
+connects to every other robot's: zenoh peers, no router, so no single process's death
+stops the team. ``--kill ID@ROUND`` passes ``--hold-at ROUND`` to that robot, which stops
+and says so when it has done ROUND rounds; ``net`` then sends it a real SIGKILL.
+``--resume ID@ROUND`` starts it again (a new incarnation, from its last checkpoint) once a
+surviving teammate has done ROUND rounds. A robot may be killed and resumed several
+times (``--kill 2@100,2@300 --resume 2@200,2@400``).
+
+The run directory: ``robot<i>_memory.npz`` (each robot's memory at its end; a robot
+killed and never resumed: its last checkpoint), ``result.json`` as ``learn`` writes it
+(the share measures, appearance labels, trace, bandwidth; robots killed and not resumed
+are the config's ``kill`` events) plus ``"transport": "zenoh"`` and ``net``: the mode, the
+faults, and per robot and incarnation the messages sent, received and rejected by reason,
+and the delivery latency; figures. It is staged beside ``--out`` and renamed into place
+when complete, like every run.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from common.errors import InputError
+from common.files import StagedDirectory, copy_file, write_json
+from memory import GrowingNeuralGas
+from team.experiments.observers import Bandwidth, ShareTrace
+from team.experiments.run import (RESULT_FORMAT, RESULT_FORMAT_VERSION, AppearanceReference, RunOptions,
+                                  _pooled_agreement, check_run_dir, robot_summary, write_figures)
+from team.experiments.sweep import dataset_record
+from team.net.robot import CHECKPOINT_EVERY, LEASE_MS, summarise_latency
+from team.net.wire import REASONS
+from team.sources import DatasetSource
+from team.team import Robot, TeamConfig, TeamConfigError, source_name, team_shares
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+class NetRunError(InputError):
+    """A net run that cannot go on (a robot failed); the message names the robot and its log."""
+
+
+def free_ports(n: int) -> list[int]:
+    """``n`` distinct free TCP ports of 127.0.0.1 (bind test; the sockets are closed again)."""
+    socks, ports = [], []
+    try:
+        for _ in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.bind(("127.0.0.1", 0))
+            socks.append(s)
+            ports.append(s.getsockname()[1])
+    finally:
+        for s in socks:
+            s.close()
+    return ports
+
+
+def parse_faults(text: str | None, option: str, team: tuple, rounds: int) -> dict:
+    """``"2@300,2@700"`` -> {2: [300, 700]}: each robot's rounds, increasing."""
+    out = {}
+    if not text:
+        return out
+    for item in (t.strip() for t in text.split(",") if t.strip()):
+        rid, sep, rnd = item.partition("@")
+        if not sep or not rid.strip().isdigit() or not rnd.strip().isdigit():
+            raise TeamConfigError(f"{option} {item!r}: write ID@ROUND, e.g. {option} 2@300")
+        rid, rnd = int(rid), int(rnd)
+        if rid not in team:
+            raise TeamConfigError(f"{option} {item}: robot {rid} is not in the team ({','.join(map(str, team))})")
+        if not 0 < rnd < rounds:
+            raise TeamConfigError(f"{option} {item}: the round must be between 1 and {rounds - 1} "
+                                  f"(the run has {rounds} rounds)")
+        out.setdefault(rid, []).append(rnd)
+    for rid, rs in out.items():
+        if rs != sorted(set(rs)):
+            raise TeamConfigError(f"{option}: robot {rid}'s rounds must increase, got {','.join(map(str, rs))}")
+    return out
+
+
+def check_faults(kills: dict, resumes: dict, team: tuple) -> None:
+    """Each resume comes after a kill of that robot and before its next kill."""
+    for rid in team:
+        ks, rs = kills.get(rid, []), resumes.get(rid, [])
+        if len(rs) > len(ks):
+            raise TeamConfigError(f"--resume robot {rid} {len(rs)} times but it is killed {len(ks)} times: "
+                                  f"a robot resumes only after a --kill")
+        for k, r in enumerate(rs):
+            if r <= ks[k]:
+                raise TeamConfigError(f"--resume {rid}@{r} is not after --kill {rid}@{ks[k]}: resume it later")
+            if k + 1 < len(ks) and ks[k + 1] <= r:
+                raise TeamConfigError(f"--kill {rid}@{ks[k + 1]} comes before --resume {rid}@{r}")
+    dead = [rid for rid in team if len(kills.get(rid, [])) > len(resumes.get(rid, []))]
+    if len(dead) == len(team):
+        raise TeamConfigError("every robot is killed and not resumed: leave at least one alive")
+
+
+@dataclass
+class Incarnation:
+    number: int
+    proc: subprocess.Popen
+    log: Path
+    killed_at: int | None = None
+    done: bool = False
+
+
+@dataclass
+class RobotState:
+    id: int
+    port: int
+    camera: int
+    kills: list
+    resumes: list
+    incarnations: list = field(default_factory=list)
+    round: int = 0
+
+    @property
+    def current(self) -> Incarnation | None:
+        return self.incarnations[-1] if self.incarnations else None
+
+    @property
+    def running(self) -> bool:
+        cur = self.current
+        return cur is not None and cur.proc.poll() is None and cur.killed_at is None
+
+
+class Launcher:
+    """Starts, watches, kills and resumes the robot processes of one run."""
+
+    def __init__(self, *, dataset: Path, team: tuple, period: int, seed: int, rounds: int, loop: bool, work: Path,
+                 key_file: Path, lockstep: bool, realtime: bool = False, checkpoint_every: int = CHECKPOINT_EVERY,
+                 kills=None, resumes=None, frame_skip: bool = False, cameras=None, timeout: float = 1800.0,
+                 say=print, echo_every: int = 100):
+        self.dataset, self.team, self.period, self.seed, self.rounds = Path(dataset), tuple(team), period, seed, rounds
+        self.loop, self.work, self.key_file, self.lockstep, self.realtime = loop, Path(work), Path(key_file), lockstep, realtime
+        self.checkpoint_every, self.frame_skip, self.timeout, self.say = checkpoint_every, frame_skip, timeout, say
+        self.echo_every = echo_every
+        cameras = cameras or {r: r for r in self.team}
+        ports = free_ports(len(self.team))
+        kills, resumes = kills or {}, resumes or {}
+        self.robots = {rid: RobotState(rid, port, cameras[rid], list(kills.get(rid, [])), list(resumes.get(rid, [])))
+                       for rid, port in zip(self.team, ports)}
+        self.lines = queue.SimpleQueue()
+        self.events = []
+
+    def endpoint(self, rid: int) -> str:
+        return f"tcp/127.0.0.1:{self.robots[rid].port}"
+
+    def command(self, rid: int, incarnation: int) -> list:
+        st = self.robots[rid]
+        cmd = [sys.executable, "-m", "team", "robot", "--id", rid, "--dataset", self.dataset,
+               "--team", ",".join(map(str, self.team)), "--period", self.period, "--seed", self.seed,
+               "--rounds", self.rounds, "--out", self.work / source_name(rid), "--listen", self.endpoint(rid),
+               "--key-file", self.key_file, "--checkpoint-every", self.checkpoint_every,
+               "--incarnation", incarnation, "--camera", st.camera]
+        others = [self.endpoint(r) for r in self.team if r != rid]
+        if others:
+            cmd += ["--connect", ",".join(others)]
+        if self.loop:
+            cmd.append("--loop")
+        if self.lockstep:
+            cmd.append("--lockstep")
+        if self.realtime:
+            cmd.append("--realtime")
+        if self.frame_skip:
+            cmd.append("--frame-skip")
+        if len(st.kills) > incarnation:
+            cmd += ["--hold-at", st.kills[incarnation]]
+        return [str(c) for c in cmd]
+
+    def start(self, rid: int) -> None:
+        st = self.robots[rid]
+        number = len(st.incarnations)
+        log = self.work / f"{source_name(rid)}.inc{number}.log"
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+        with open(log, "wb") as err:
+            proc = subprocess.Popen(self.command(rid, number), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                    stderr=err, cwd=ROOT, env=env, text=True, bufsize=1)
+        st.incarnations.append(Incarnation(number, proc, log))
+        threading.Thread(target=self._read, args=(rid, number, proc), daemon=True).start()
+        self.say(f"net: robot {rid} incarnation {number} pid {proc.pid} listening on {self.endpoint(rid)}")
+
+    def _read(self, rid: int, number: int, proc) -> None:
+        for line in proc.stdout:
+            self.lines.put((rid, number, line.rstrip("\n")))
+        self.lines.put((rid, number, None))
+
+    def run(self) -> dict:
+        """Start every robot, apply the faults, wait for the end; per robot its incarnations' states."""
+        for rid in self.team:
+            self.start(rid)
+        deadline = time.monotonic() + self.timeout
+        try:
+            while not self._finished():
+                if time.monotonic() > deadline:
+                    raise NetRunError(f"the robots did not finish within --timeout {self.timeout:.0f} s "
+                                      f"(their logs: {self.work}/robot<i>.inc<k>.log)")
+                try:
+                    rid, number, line = self.lines.get(timeout=0.2)
+                except queue.Empty:
+                    self._check_resumes()
+                    continue
+                self._on_line(rid, number, line)
+                self._check_resumes()
+        except BaseException:
+            self.stop_all()
+            raise
+        return {rid: st for rid, st in self.robots.items()}
+
+    def _finished(self) -> bool:
+        for st in self.robots.values():
+            cur = st.current
+            if cur is None or not cur.done:
+                return False
+            if len(st.resumes) > len(st.incarnations) - 1 and cur.killed_at is not None:
+                return False  # a resume still to come
+        return True
+
+    def _on_line(self, rid: int, number: int, line: str | None) -> None:
+        st = self.robots[rid]
+        inc = st.incarnations[number]
+        if line is None:
+            rc = inc.proc.wait()
+            inc.done = True
+            if inc.killed_at is None and rc != 0:
+                tail = inc.log.read_text(errors="replace").strip().splitlines()[-3:]
+                raise NetRunError(f"robot {rid} (incarnation {number}) failed with exit status {rc}: "
+                                  f"{' / '.join(tail) or 'no message'} (log: {inc.log})")
+            return
+        words = line.split()
+        if len(words) == 4 and words[2] == "round" and words[3].isdigit():
+            st.round = int(words[3])
+            if st.round % self.echo_every == 0 or st.round == self.rounds:
+                self.say(line)
+        elif line.startswith(f"robot {rid} holding at round "):
+            at = int(words[-1])
+            inc.proc.send_signal(signal.SIGKILL)       # a real death, at exactly that round
+            inc.killed_at = at
+            st.round = at
+            self.events.append({"robot": source_name(rid), "event": "kill", "round": at, "incarnation": number})
+            self.say(f"net: SIGKILL robot {rid} (pid {inc.proc.pid}) at round {at}")
+        else:
+            self.say(line)
+
+    def _check_resumes(self) -> None:
+        for st in self.robots.values():
+            cur = st.current
+            k = len(st.incarnations) - 1           # resumes done so far
+            if cur is None or cur.killed_at is None or k >= len(st.resumes):
+                continue
+            if not cur.done and cur.proc.poll() is None:
+                continue
+            survivors = [o.round for o in self.robots.values() if o.id != st.id and o.running]
+            if (survivors and max(survivors) >= st.resumes[k]) or not survivors:
+                self.events.append({"robot": source_name(st.id), "event": "resume", "round": st.resumes[k],
+                                    "team_round": max(survivors) if survivors else None, "incarnation": k + 1})
+                self.start(st.id)
+
+    def stop_all(self) -> None:
+        for st in self.robots.values():
+            for inc in st.incarnations:
+                if inc.proc.poll() is None:
+                    inc.proc.kill()
+                    inc.proc.wait()
+
+    def pids(self) -> dict:
+        return {rid: [inc.proc.pid for inc in st.incarnations] for rid, st in self.robots.items()}
+
+
+# ---------------------------------------------------------------------- the run directory
+
+
+def _reports(work: Path, rid: int) -> list:
+    import json
+    name = source_name(rid)
+    out = []
+    k = 0
+    while (work / name / f"{name}.inc{k}.json").exists():
+        out.append(json.loads((work / name / f"{name}.inc{k}.json").read_text()))
+        k += 1
+    return out
+
+
+def _final_memory(work: Path, rid: int) -> Path:
+    import json
+    name = source_name(rid)
+    final = work / name / f"{name}_memory.npz"
+    if final.exists():
+        return final
+    ck = json.loads((work / name / f"{name}_checkpoint.json").read_text())
+    return work / name / ck["memory"]
+
+
+def _trace(config: TeamConfig, reports: dict, every: int, dead: dict) -> dict:
+    """The run's trace in ShareTrace's layout, from the robots' own traces. A robot with no
+    sample at a round (dead, or not yet resumed) keeps its last values there, as a dead
+    robot's memory does in-process; the team's share is over the robots sampled."""
+    per = {}
+    for rid, reps in reports.items():
+        samples = {}
+        for rep in reps:          # later incarnations overwrite (a resumed robot replays nothing)
+            for r, z, x in zip(rep["trace"]["round"], rep["trace"]["nodes"], rep["trace"]["not_own"]):
+                samples[r] = (x, z)
+        per[rid] = samples
+    rounds = sorted(set().union(*[set(s) for s in per.values()]))
+    trace = {"round": [], "team_share_percent": [],
+             "robots": {source_name(r): {"nodes": [], "share_percent": []} for r in config.team}}
+    last = {}
+    for r in rounds:
+        fractions = []
+        for rid in config.team:
+            if r in per[rid] and not (rid in dead and r > dead[rid]):
+                last[rid] = per[rid][r]
+                fractions.append(last[rid][0] / last[rid][1])
+            x, z = last.get(rid, (0, 2))
+            trace["robots"][source_name(rid)]["nodes"].append(z)
+            trace["robots"][source_name(rid)]["share_percent"].append(100.0 * x / z)
+        trace["round"].append(r)
+        trace["team_share_percent"].append(float(100.0 * np.mean(fractions)) if fractions else 0.0)
+    return trace
+
+
+def gather(config: TeamConfig, dataset, loop: bool, work: Path, out: Path, launcher: Launcher,
+           options: RunOptions, replace: bool) -> dict:
+    """Write the run directory (see the module docstring) from the robots' files."""
+    work = Path(work)
+    reports = {rid: _reports(work, rid) for rid in config.team}
+    dead = {}
+    for rid, st in launcher.robots.items():
+        if st.current.killed_at is not None:
+            dead[rid] = st.current.killed_at
+    events = tuple(sorted((rnd, rid, "kill") for rid, rnd in dead.items()))
+    config = TeamConfig(team=config.team, period=config.period, seed=config.seed, rounds=config.rounds,
+                        gng=config.gng, events=events)
+    config.validate()
+    streams = config.streams()
+    robots = []
+    for rid in config.team:
+        robot = Robot(rid, config.sources, config.gng, *streams[rid], strategy=config.make_strategy())
+        robot.memory = GrowingNeuralGas.load(_final_memory(work, rid))
+        last = reports[rid][-1] if reports[rid] else {}
+        robot.received = _received_at_end(work, rid, last, rid in dead)
+        if rid in dead:
+            robot.active, robot.died_round = False, dead[rid]
+        robots.append(robot)
+    trace = ShareTrace(config, options.trace_every)
+    trace.trace = _trace(config, reports, options.trace_every, dead)
+    bandwidth = Bandwidth(config)
+    for rid in config.team:
+        final = reports[rid][-1] if reports[rid] else {"sent": {"keyframe": 0}, "keyframe_bytes": 0}
+        bandwidth.messages[source_name(rid)] = final["sent"]["keyframe"]
+        bandwidth.bytes[source_name(rid)] = final["keyframe_bytes"]
+    source = DatasetSource(dataset, config.team, config.rounds, loop=loop)
+    reference = AppearanceReference(source.recorded())
+    summaries = [robot_summary(r, trace, reference) for r in robots]
+    means = team_shares(robots)
+    net = _net_section(config, reports, launcher)
+    result = {
+        "format": RESULT_FORMAT, "format_version": RESULT_FORMAT_VERSION,
+        "team": list(config.team), "period": config.period, "seed": config.seed, "blind": config.blind,
+        "rounds": config.rounds, "source": source.kind, "config": config.to_dict(), "run": options.to_dict(),
+        "robots": summaries,
+        "team_share_percent": means["share_percent"], "team_teammate_percent": means["teammate_percent"],
+        "team_noise_percent": means["noise_percent"],
+        "team_share_percent_late": trace.late_mean(trace.trace["team_share_percent"]),
+        "appearance_agreement": _pooled_agreement(summaries),
+        "keyframes_sent": sum(bandwidth.messages.values()),
+        "bandwidth": bandwidth.summary(source.recorded(), config.rounds, source.fps),
+        **({"events": config.to_dict()["events"]} if config.events else {}),
+        "trace": trace.trace,
+        "dataset": dataset_record(dataset, loop),
+        "transport": "zenoh",
+        "net": net,
+    }
+    with StagedDirectory(out, replace=replace) as tmp:
+        for robot in robots:
+            copy_file(_final_memory(work, robot.id), tmp / f"{robot.name}_memory.npz")
+        if options.figures:
+            write_figures(SimpleNamespace(robots=robots), trace, result, tmp)
+        write_json(tmp / "result.json", result)
+    return result
+
+
+def _received_at_end(work: Path, rid: int, last: dict, dead: bool) -> int:
+    if not dead:
+        return int(last.get("keyframes_received", 0))
+    import json
+    name = source_name(rid)
+    return int(json.loads((work / name / f"{name}_checkpoint.json").read_text())["keyframes_received"])
+
+
+def _net_section(config: TeamConfig, reports: dict, launcher: Launcher) -> dict:
+    robots = {}
+    for rid in config.team:
+        st = launcher.robots[rid]
+        incs = []
+        for k, rep in enumerate(reports[rid]):
+            inc = st.incarnations[k] if k < len(st.incarnations) else None
+            incs.append({"incarnation": k, "pid": inc.proc.pid if inc else None,
+                         "state": "killed" if inc and inc.killed_at is not None else rep["state"],
+                         "killed_at": inc.killed_at if inc else None, "start_round": rep["start_round"],
+                         "resumed_from_checkpoint": rep["resumed_from"], "rounds_done": rep["rounds_done"],
+                         "sent": rep["sent"], "received": rep["received"], "rejected": rep["rejected"],
+                         "keyframes_received": rep["keyframes_received"], "wire_bytes": rep["wire_bytes"],
+                         "deaths_seen": rep["deaths_seen"], "latency": summarise_latency(rep["latency_ns"])})
+        total = lambda key: {k: sum(i[key].get(k, 0) for i in incs) for k in (incs[0][key] if incs else {})}  # noqa: E731
+        robots[source_name(rid)] = {"incarnations": incs, "messages_sent": total("sent"),
+                                    "messages_received": total("received"), "messages_rejected": total("rejected"),
+                                    "rounds_completed": max([i["rounds_done"] for i in incs], default=0)}
+    return {"mode": "lockstep" if launcher.lockstep else ("realtime" if launcher.realtime else "free-running"),
+            "lease_ms": LEASE_MS, "checkpoint_every": launcher.checkpoint_every, "events": launcher.events,
+            "endpoints": {source_name(r): launcher.endpoint(r) for r in config.team},
+            "rejection_reasons": list(REASONS), "robots": robots}
+
+
+def make_key_file(directory: Path) -> Path:
+    """A fresh team key, readable by its owner only."""
+    path = Path(directory) / "team.key"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secrets.token_hex(32) + "\n")
+    return path
+
+
+def work_dir(out: Path) -> Path:
+    out = Path(out).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=f".{out.name}.net-", dir=out.parent))
+
+
+def remove_work(work: Path) -> None:
+    shutil.rmtree(work, ignore_errors=True)
+
+
+__all__ = ["Launcher", "gather", "free_ports", "parse_faults", "check_faults", "make_key_file", "work_dir"]
