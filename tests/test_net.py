@@ -58,3 +58,96 @@ def test_net_refuses_a_bad_fault_in_one_line_before_starting_anything(small_data
                 timeout=120)
     assert r.returncode == 2 and "resumes only after a --kill" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists() and list(tmp_path.iterdir()) == []
+
+
+class _Lines:
+    """The lines a running program prints, read by a thread; ``wait`` for one (bounded)."""
+
+    def __init__(self, proc):
+        import queue
+        import threading
+        self.proc, self.seen, self._q = proc, [], queue.SimpleQueue()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self._q.put(line.decode().rstrip("\n"))
+        self._q.put(None)
+
+    def wait(self, match, timeout=120.0):
+        import queue
+        import re
+        import time
+        end = time.monotonic() + timeout
+        while True:
+            try:
+                line = self._q.get(timeout=max(0.0, end - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"no line matching {match!r} within {timeout} s; last: {self.seen[-5:]}")
+            if line is None:
+                raise AssertionError(f"the program ended before a line matching {match!r}; last: {self.seen[-5:]}")
+            self.seen.append(line)
+            m = re.fullmatch(match, line)
+            if m:
+                return m
+
+
+def _finish(proc, lines, timeout=180):
+    try:
+        lines.wait(r"results in .*", timeout=timeout)
+        assert proc.wait(timeout=timeout) == 0, proc.stderr.read().decode()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_kill_and_resume_a_robot_from_its_checkpoint(small_dataset, tmp_path):
+    from memory import GrowingNeuralGas
+    from tests.conftest import popen_cli
+    rounds = 900
+    proc = popen_cli("net", small_dataset.path, "--team", "1,2,3", "--period", "5", "--seed", "3", "--rounds", rounds,
+                     "--loop", "--lockstep", "--realtime", "--fps", "200", "--kill", "2@200", "--resume", "2@400",
+                     "--out", tmp_path / "run", "--no-figures", "--timeout", "300")
+    lines = _Lines(proc)
+    lines.wait(r"net: SIGKILL robot 2 \(pid \d+\) at round 200")
+    lines.wait(r"robot [13] sees robot 2 leave at round 20[01]")       # the survivors leave it out of the barrier
+    joined = int(lines.wait(r"robot 2 incarnation 1 resumed from its checkpoint of round 200, joining at round (\d+)")
+                 .group(1))
+    _finish(proc, lines)
+    result = json.loads((tmp_path / "run" / "result.json").read_text())
+    r2 = result["net"]["robots"]["robot2"]
+    assert [i["state"] for i in r2["incarnations"]] == ["killed", "done"]
+    assert r2["incarnations"][0]["killed_at"] == 200 and r2["incarnations"][1]["resumed_from_checkpoint"] == 200
+    assert r2["incarnations"][1]["start_round"] == joined >= 200
+    for name, r in result["net"]["robots"].items():
+        assert r["rounds_completed"] == rounds, name
+    # nothing checkpointed is lost: its memory went on from the checkpoint's inputs (200 own frames and the
+    # keyframes received by then) with its own frames from the join and every keyframe received since
+    mem = GrowingNeuralGas.load(tmp_path / "run" / "robot2_memory.npz")
+    me = next(r for r in result["robots"] if r["name"] == "robot2")
+    assert mem.n_inputs_ == 200 + (rounds - joined) + me["keyframes_received"]
+    assert r2["incarnations"][1]["keyframes_received"] == me["keyframes_received"]
+    assert "events" not in result["config"]        # it came back: not a death of the config
+
+
+def test_a_hung_robot_does_not_stall_the_team_beyond_the_lease(small_dataset, tmp_path):
+    import os
+    import signal
+    from tests.conftest import popen_cli
+    proc = popen_cli("net", small_dataset.path, "--team", "1,2,3", "--period", "5", "--seed", "3", "--rounds", 1000,
+                     "--loop", "--lockstep", "--realtime", "--fps", "400", "--out", tmp_path / "run", "--no-figures",
+                     "--timeout", "300")
+    lines = _Lines(proc)
+    pid = int(lines.wait(r"net: robot 3 incarnation 0 pid (\d+) .*").group(1))
+    lines.wait(r"robot 3 round 100")
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        lines.wait(r"robot 1 sees robot 3 leave at round \d+")
+        lines.wait(r"robot 1 round 500")           # the others go on while it hangs
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    _finish(proc, lines)
+    result = json.loads((tmp_path / "run" / "result.json").read_text())
+    for name, r in result["net"]["robots"].items():
+        assert r["rounds_completed"] == 1000 and len(r["incarnations"]) == 1, name

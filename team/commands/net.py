@@ -8,8 +8,7 @@ from pathlib import Path
 
 from common.errors import InputError
 from sim.dataset import open_dataset
-from team.commands.options import add_quiet, int_list, positive, whole
-from team.experiments.run import RunOptions, check_run_dir
+from team.commands.options import add_quiet, int_list, positive, positive_number, whole
 from team.team import TeamConfig
 
 
@@ -40,7 +39,7 @@ def cmd_robot(args) -> int:
     robot = NetRobot(robot_id=args.id, team=tuple(args.team), frames=frames, period=args.period, seed=args.seed,
                      rounds=rounds, key=key, out=Path(args.out), listen=_endpoints(args.listen, "--listen"),
                      connect=_endpoints(args.connect, "--connect"), lockstep=args.lockstep,
-                     realtime_fps=fps if args.realtime else None, checkpoint_every=args.checkpoint_every,
+                     realtime_fps=(args.fps or fps) if args.realtime else None, checkpoint_every=args.checkpoint_every,
                      incarnation=args.incarnation, frame_skip=args.frame_skip, hold_at=args.hold_at, say=say)
     robot.run()
     say(f"robot {args.id} done: {robot.next_round} rounds; sent {robot.sent}; received {robot.receiver.accepted}; "
@@ -51,6 +50,7 @@ def cmd_robot(args) -> int:
 def cmd_net(args) -> int:
     from team.net.launcher import (Launcher, check_faults, gather, make_key_file, parse_faults, remove_work,
                                    work_dir)
+    from team.experiments.run import RunOptions, check_run_dir
     from team.net import wire
     ds = open_dataset(args.dataset)
     rounds = args.rounds if args.rounds is not None else ds.frames
@@ -71,7 +71,7 @@ def cmd_net(args) -> int:
         start = time.perf_counter()
         launcher = Launcher(dataset=ds.path, team=config.team, period=args.period, seed=args.seed, rounds=rounds,
                             loop=args.loop, work=work, key_file=key_file, lockstep=args.lockstep,
-                            realtime=args.realtime, checkpoint_every=args.checkpoint_every, kills=kills,
+                            realtime=args.realtime, fps=args.fps, checkpoint_every=args.checkpoint_every, kills=kills,
                             resumes=resumes, frame_skip=args.frame_skip, timeout=args.timeout,
                             say=lambda line: print(line, flush=True), echo_every=10 ** 9 if args.quiet else 100)
         launcher.run()
@@ -99,6 +99,8 @@ def _common(p):
                    help="a round advances when every live robot has published the previous one "
                         "(with no fault: byte-identical memories to 'learn')")
     p.add_argument("--realtime", action="store_true", help="free-running at the dataset's fps (default: as fast as it can)")
+    p.add_argument("--fps", type=positive_number("--fps"), default=None,
+                   help="with --realtime: rounds per second (default: the dataset's fps)")
     p.add_argument("--checkpoint-every", type=positive("--checkpoint-every"), default=100,
                    help="rounds between checkpoints (default 100)")
 
@@ -137,4 +139,34 @@ def add_commands(sub) -> None:
 def argparse_suppress():
     import argparse
     return argparse.SUPPRESS
+
+
+def main(argv=None) -> int:
+    """``python -m team.commands.net robot ...``: the robot command alone, without loading the
+    other commands (matplotlib, scipy): what ``net`` starts, a second or more sooner per process."""
+    import argparse
+    import signal
+    parser = argparse.ArgumentParser(prog="robot-team")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_commands(sub)
+    args = parser.parse_args(argv)
+    if args.command != "robot":
+        parser.error("only the robot command runs this way: use robot-team net")
+
+    def terminate(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except InputError as exc:
+        import sys
+        print(f"robot-team robot: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
 

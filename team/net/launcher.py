@@ -143,13 +143,13 @@ class Launcher:
     """Starts, watches, kills and resumes the robot processes of one run."""
 
     def __init__(self, *, dataset: Path, team: tuple, period: int, seed: int, rounds: int, loop: bool, work: Path,
-                 key_file: Path, lockstep: bool, realtime: bool = False, checkpoint_every: int = CHECKPOINT_EVERY,
+                 key_file: Path, lockstep: bool, realtime: bool = False, fps: float | None = None, checkpoint_every: int = CHECKPOINT_EVERY,
                  kills=None, resumes=None, frame_skip: bool = False, cameras=None, timeout: float = 1800.0,
                  say=print, echo_every: int = 100):
         self.dataset, self.team, self.period, self.seed, self.rounds = Path(dataset), tuple(team), period, seed, rounds
         self.loop, self.work, self.key_file, self.lockstep, self.realtime = loop, Path(work), Path(key_file), lockstep, realtime
         self.checkpoint_every, self.frame_skip, self.timeout, self.say = checkpoint_every, frame_skip, timeout, say
-        self.echo_every = echo_every
+        self.echo_every, self.fps = echo_every, fps
         cameras = cameras or {r: r for r in self.team}
         ports = free_ports(len(self.team))
         kills, resumes = kills or {}, resumes or {}
@@ -163,7 +163,7 @@ class Launcher:
 
     def command(self, rid: int, incarnation: int) -> list:
         st = self.robots[rid]
-        cmd = [sys.executable, "-m", "team", "robot", "--id", rid, "--dataset", self.dataset,
+        cmd = [sys.executable, "-m", "team.commands.net", "robot", "--id", rid, "--dataset", self.dataset,
                "--team", ",".join(map(str, self.team)), "--period", self.period, "--seed", self.seed,
                "--rounds", self.rounds, "--out", self.work / source_name(rid), "--listen", self.endpoint(rid),
                "--key-file", self.key_file, "--checkpoint-every", self.checkpoint_every,
@@ -177,6 +177,8 @@ class Launcher:
             cmd.append("--lockstep")
         if self.realtime:
             cmd.append("--realtime")
+            if self.fps:
+                cmd += ["--fps", self.fps]
         if self.frame_skip:
             cmd.append("--frame-skip")
         if len(st.kills) > incarnation:
@@ -187,7 +189,7 @@ class Launcher:
         st = self.robots[rid]
         number = len(st.incarnations)
         log = self.work / f"{source_name(rid)}.inc{number}.log"
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
         with open(log, "wb") as err:
             proc = subprocess.Popen(self.command(rid, number), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                     stderr=err, cwd=ROOT, env=env, text=True, bufsize=1)
@@ -363,7 +365,7 @@ def gather(config: TeamConfig, dataset, loop: bool, work: Path, out: Path, launc
     bandwidth = Bandwidth(config)
     for rid in config.team:
         final = reports[rid][-1] if reports[rid] else {"sent": {"keyframe": 0}, "keyframe_bytes": 0}
-        bandwidth.messages[source_name(rid)] = final["sent"]["keyframe"]
+        bandwidth.messages[source_name(rid)] = final.get("sent_in_all", final["sent"])["keyframe"]
         bandwidth.bytes[source_name(rid)] = final["keyframe_bytes"]
     source = DatasetSource(dataset, config.team, config.rounds, loop=loop)
     reference = AppearanceReference(source.recorded())

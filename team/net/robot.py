@@ -134,6 +134,7 @@ class NetRobot:
         self._barrier = set()
         self._deaths = []                        # (teammate, our round) when its token went
         self.resumed_from = None
+        self._sent_before = dict(self.sent)      # what earlier incarnations sent (from the checkpoint)
 
     # ------------------------------------------------------------------ files
 
@@ -170,6 +171,7 @@ class NetRobot:
         self.trace = ck["trace"]
         self.history = ck.get("history", [])
         self.resumed_from = ck["round"]
+        self._sent_before = dict(self.sent)
 
     def write_checkpoint(self) -> None:
         name = f"{self.robot.name}_checkpoint_{self.next_round:07d}.npz"
@@ -195,7 +197,8 @@ class NetRobot:
         write_json(self.report_path(), {
             "id": self.id, "name": self.robot.name, "incarnation": self.incarnation, "state": state,
             "start_round": self.start_round, "resumed_from": self.resumed_from, "rounds_done": self.next_round,
-            "sent": self.sent, "received": dict(self.receiver.accepted), "rejected": dict(self.receiver.rejected),
+            "sent": {k: v - self._sent_before.get(k, 0) for k, v in self.sent.items()},
+            "sent_in_all": self.sent, "received": dict(self.receiver.accepted), "rejected": dict(self.receiver.rejected),
             "keyframes_received": self.robot.received, "keyframe_bytes": self.keyframe_bytes,
             "wire_bytes": self.wire_bytes, "trace": self.trace, "deaths_seen": self._deaths,
             "latency_ns": self.latency_ns, "lockstep": self.lockstep})
