@@ -151,3 +151,52 @@ def test_a_hung_robot_does_not_stall_the_team_beyond_the_lease(small_dataset, tm
     result = json.loads((tmp_path / "run" / "result.json").read_text())
     for name, r in result["net"]["robots"].items():
         assert r["rounds_completed"] == 1000 and len(r["incarnations"]) == 1, name
+
+
+def test_an_impostor_fuzzing_the_keyframes_is_rejected_and_counted_and_gets_nothing_in(small_dataset, tmp_path,
+                                                                                       capsys):
+    import secrets
+    import subprocess
+    import sys
+    from tests.conftest import ROOT, popen_cli
+    key = tmp_path / "team.key"
+    key.write_text(secrets.token_hex(32))
+    rounds, common = 2000, ["--team", "1,2,3", "--period", "5", "--seed", "3", "--loop", "--no-figures"]
+    proc = popen_cli("net", small_dataset.path, *common, "--rounds", rounds, "--lockstep", "--realtime", "--fps", "300",
+                     "--key-file", key, "--out", tmp_path / "run", "--timeout", "300")
+    lines = _Lines(proc)
+    endpoints = [lines.wait(rf"net: robot {r} incarnation 0 pid \d+ listening on (\S+)").group(1) for r in (1, 2, 3)]
+    lines.wait(r"robot 1 round 100")
+    fuzzers = [subprocess.Popen([sys.executable, "-m", "team.net.fuzz", "--connect", ",".join(endpoints), "--team",
+                                 "1,2,3", "--as", "1", "--seed", str(k), "--out", tmp_path / f"fuzz{k}.json"]
+                                + (["--key-file", str(key)] if k else []), cwd=ROOT, stdout=subprocess.PIPE, text=True)
+               for k in (0, 1)]                 # 0: an outsider without the key; 1: with the team key
+    try:
+        for f in fuzzers:
+            assert f.wait(timeout=120) == 0
+    finally:
+        for f in fuzzers:
+            if f.poll() is None:
+                f.kill()
+    _finish(proc, lines)
+    result = json.loads((tmp_path / "run" / "result.json").read_text())
+    docs = [json.loads((tmp_path / f"fuzz{k}.json").read_text()) for k in (0, 1)]
+    assert {"random bytes", "truncated header", "10 MB payload", "NaN pixels", "provenance off the simplex",
+            "forged sender id", "replay of a real message", "without the team key"} <= set(docs[0]["sent"])
+    for name, r in result["net"]["robots"].items():
+        expected = {}
+        for doc in docs:
+            for rid, reasons in doc["expected"].items():
+                if f"robot{rid}" != name:       # a robot does not listen to its own key expression
+                    for reason, n in reasons.items():
+                        expected[reason] = expected.get(reason, 0) + n
+        got = {k: v for k, v in r["messages_rejected"].items() if v}
+        assert got == expected, name
+        # every teammate's keyframe arrived and nothing else got in: 2000 rounds / period 5 from each of two
+        assert r["messages_received"]["keyframe"] == 2 * 400 and r["messages_received"]["marker"] == 2 * rounds
+        assert r["rounds_completed"] == rounds and [i["state"] for i in r["incarnations"]] == ["done"]
+    with capsys.disabled():
+        for doc in docs:
+            print(f"\nfuzz {'with' if doc['team_key'] else 'without'} the team key: sent {doc['sent']}")
+        print("rejected by reason: " + "; ".join(f"{n} {r['messages_rejected']}" for n, r in
+                                                 result["net"]["robots"].items()))
