@@ -128,6 +128,8 @@ class RobotState:
     resumes: list
     incarnations: list = field(default_factory=list)
     round: int = 0
+    first_round_at: float | None = None      # time.monotonic() when it reported its first round
+    last_round_at: float | None = None       # ... and its last
 
     @property
     def current(self) -> Incarnation | None:
@@ -247,6 +249,10 @@ class Launcher:
         words = line.split()
         if len(words) == 4 and words[2] == "round" and words[3].isdigit():
             st.round = int(words[3])
+            now = time.monotonic()
+            if st.first_round_at is None:
+                st.first_round_at = now
+            st.last_round_at = now
             if st.round % self.echo_every == 0 or st.round == self.rounds:
                 self.say(line)
         elif line.startswith(f"robot {rid} holding at round "):
