@@ -289,6 +289,7 @@ class NetRobot:
                 self.write_checkpoint()            # round 0: a restart before the first checkpoint starts here
             else:
                 self._rejoin()
+                self.write_report("running")
             self._loop()
             self._linger()
             self.save_memory()
