@@ -53,11 +53,18 @@ def test_bad_faults_are_refused_naming_the_option():
     assert parse_faults("2@300,2@700,1@5", "--kill", team, 800) == {2: [300, 700], 1: [5]}
 
 
-def test_net_refuses_a_bad_fault_in_one_line_before_starting_anything(small_dataset, tmp_path):
-    r = run_cli("net", small_dataset.path, "--team", "1,2,3", "--out", tmp_path / "x", "--resume", "2@100",
-                timeout=120)
-    assert r.returncode == 2 and "resumes only after a --kill" in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    assert not (tmp_path / "x").exists() and list(tmp_path.iterdir()) == []
+def test_net_refuses_a_bad_fault_in_one_line_before_starting_anything(small_dataset, tmp_path, capsys):
+    import signal
+    from team.cli import main
+    before = signal.getsignal(signal.SIGTERM)
+    try:
+        code = main(["net", str(small_dataset.path), "--team", "1,2,3", "--out", str(tmp_path / "x"),
+                     "--resume", "2@100"])
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    err = capsys.readouterr().err
+    assert code == 2 and "resumes only after a --kill" in err and len(err.strip().splitlines()) == 1, err
+    assert list(tmp_path.iterdir()) == []
 
 
 class _Lines:
@@ -107,7 +114,7 @@ def test_kill_and_resume_a_robot_from_its_checkpoint(small_dataset, tmp_path):
     from tests.conftest import popen_cli
     rounds = 900
     proc = popen_cli("net", small_dataset.path, "--team", "1,2,3", "--period", "5", "--seed", "3", "--rounds", rounds,
-                     "--loop", "--lockstep", "--realtime", "--fps", "200", "--kill", "2@200", "--resume", "2@400",
+                     "--loop", "--lockstep", "--realtime", "--fps", "300", "--kill", "2@200", "--resume", "2@400",
                      "--out", tmp_path / "run", "--no-figures", "--timeout", "300")
     lines = _Lines(proc)
     lines.wait(r"net: SIGKILL robot 2 \(pid \d+\) at round 200")
@@ -200,3 +207,19 @@ def test_an_impostor_fuzzing_the_keyframes_is_rejected_and_counted_and_gets_noth
             print(f"\nfuzz {'with' if doc['team_key'] else 'without'} the team key: sent {doc['sent']}")
         print("rejected by reason: " + "; ".join(f"{n} {r['messages_rejected']}" for n, r in
                                                  result["net"]["robots"].items()))
+
+
+def test_robot_refuses_bad_input_in_one_line(small_dataset, tmp_path, capsys):
+    from team.commands.net import main
+    key = tmp_path / "team.key"
+    key.write_text("ab" * 32)
+    base = ["robot", "--dataset", str(small_dataset.path), "--team", "1,2", "--out", str(tmp_path / "r")]
+    bad_key = tmp_path / "bad.key"
+    bad_key.write_text("not hex")
+    for args, words in [(["--id", "3", "--key-file", str(key)], "--id 3 is not in --team 1,2"),
+                        (["--id", "1", "--key-file", str(bad_key)], "is not a team key"),
+                        (["--id", "1", "--key-file", str(key), "--connect", "127.0.0.1:80"], "is not a zenoh endpoint"),
+                        (["--id", "1", "--key-file", str(key), "--incarnation", "1"], "has no checkpoint to resume")]:
+        assert main(base + args) == 2
+        err = capsys.readouterr().err
+        assert words in err and len(err.strip().splitlines()) == 1, err

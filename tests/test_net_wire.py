@@ -107,3 +107,31 @@ def test_key_file(tmp_path):
     p.write_text("ab" * 8)
     with pytest.raises(InputError, match="32 bytes"):
         wire.read_key_file(p)
+
+
+def test_random_mutations_of_a_signed_message_are_rejected_or_valid_never_a_crash():
+    import hashlib
+    import hmac
+    rng = np.random.default_rng(0)
+    good = wire.encode(_keyframe(), KEY)[:-32]
+    outcomes = set()
+    for _ in range(3000):
+        data = bytearray(good)
+        for _ in range(int(rng.integers(1, 4))):
+            op = rng.integers(3)
+            if op == 0 and len(data):
+                data[int(rng.integers(len(data)))] = int(rng.integers(256))
+            elif op == 1:
+                del data[int(rng.integers(len(data) + 1)):]
+            else:
+                pos = int(rng.integers(len(data) + 1))
+                data[pos:pos] = rng.bytes(int(rng.integers(1, 9)))
+        signed = bytes(data) + hmac.new(KEY, bytes(data), hashlib.sha256).digest()
+        try:
+            msg = _decode(signed)
+        except wire.Rejected as exc:
+            outcomes.add(exc.reason)
+        else:       # a mutation that still passes every check is a valid keyframe of robot 2
+            assert msg.kind == wire.KEYFRAME and msg.sender == 2 and msg.shape == (60, 80)
+            outcomes.add("accepted")
+    assert {"malformed", "pixels", "version", "accepted"} <= outcomes, outcomes

@@ -413,6 +413,11 @@ class NetRobot:
                     time.sleep(lag)
 
     def _hold(self, t: int) -> None:
+        if self.lockstep:   # what it sent in round t - 1 has arrived once each teammate has learned round t
+            start = time.monotonic()
+            while (any(self._latest.get(r, -1) < t for r in self._barrier & self._alive)
+                   and time.monotonic() - start < STALL_TIMEOUT):
+                self._drain(timeout=0.05)
         self.say(f"robot {self.id} holding at round {t}")
         sys.stdout.flush()
         sys.stdin.readline()        # net kills it here; if net is gone, stdin closes and it goes on
