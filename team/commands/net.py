@@ -28,10 +28,19 @@ def cmd_robot(args) -> int:
     from team.net import wire
     from team.net.robot import NetRobot, dataset_frames
     key = wire.read_key_file(args.key_file)
-    ds = open_dataset(args.dataset)
-    rounds = args.rounds if args.rounds is not None else ds.frames
     camera = args.camera if args.camera is not None else args.id
-    frames, fps = dataset_frames(ds, camera, rounds, args.loop)
+    if args.live:
+        if args.dataset:
+            raise InputError("give --dataset or --live, not both")
+        from team.net.robot import live_frames
+        rounds = args.rounds if args.rounds is not None else 2500
+        frames, fps = live_frames(camera, args.seed, rounds, args.size, args.gl)
+    elif args.dataset:
+        ds = open_dataset(args.dataset)
+        rounds = args.rounds if args.rounds is not None else ds.frames
+        frames, fps = dataset_frames(ds, camera, rounds, args.loop)
+    else:
+        raise InputError("give the robot its frames: --dataset DIR (a recording) or --live (the running simulation)")
 
     def say(line):
         print(line, flush=True)
@@ -108,7 +117,11 @@ def _common(p):
 def add_commands(sub) -> None:
     p = sub.add_parser("robot", help="run one robot as its own process over zenoh")
     p.add_argument("--id", type=positive("--id"), required=True, help="this robot's id (one of --team)")
-    p.add_argument("--dataset", required=True, help="dataset directory (from 'robot-team dataset')")
+    p.add_argument("--dataset", default=None, help="dataset directory (from 'robot-team dataset')")
+    p.add_argument("--live", action="store_true",
+                   help="see the running simulation instead (the campus of --seed; --rounds default 2500)")
+    p.add_argument("--size", default="320x240", help="with --live: render size (default 320x240)")
+    p.add_argument("--gl", default="egl", choices=["egl", "osmesa"], help="with --live: the headless GL backend")
     _common(p)
     p.add_argument("--out", required=True, help="directory for this robot's memory, report and checkpoints")
     p.add_argument("--listen", default=None, metavar="ENDPOINT", help="zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447")

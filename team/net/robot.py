@@ -447,6 +447,32 @@ def dataset_frames(dataset, camera: int, rounds: int, loop: bool):
     return lambda t: source(t)[camera], float(source.fps)
 
 
+class _LiveFrames:
+    """round -> this robot's frame from its own run of the campus simulation (the same
+    frames as a dataset recorded with the run's seed). Forward only: a robot resumed at a
+    later round drives through the rounds it missed first (it was dead, not elsewhere)."""
+
+    def __init__(self, source, camera: int):
+        self.source, self.camera = source, camera
+
+    def __call__(self, t: int):
+        while self.source._next < t:
+            self.source(self.source._next)
+        return self.source(t)[self.camera]
+
+
+def live_frames(camera: int, seed: int, rounds: int, size: str, gl: str):
+    from sim.config import CameraConfig, parse_size
+    from sim.gl import setup_gl
+    from team.sources import LiveSource
+    w, h = parse_size(size)
+    config = CameraConfig(width=w, height=h, gl=gl)
+    config.validate()
+    setup_gl(gl)
+    source = LiveSource([camera], seed, rounds, config)
+    return _LiveFrames(source, camera), float(source.fps)
+
+
 def summarise_latency(latency_ns) -> dict:
     if not latency_ns:
         return {"samples": 0}
