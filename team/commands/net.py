@@ -57,8 +57,8 @@ def cmd_robot(args) -> int:
 
 
 def cmd_net(args) -> int:
-    from team.net.launcher import (Launcher, check_faults, gather, make_key_file, parse_faults, remove_work,
-                                   work_dir)
+    from team.net.launcher import (Launcher, NetRunError, check_faults, gather, make_key_file, parse_faults,
+                                   remove_work, work_dir)
     from team.experiments.run import RunOptions, check_run_dir
     from team.net import wire
     ds = open_dataset(args.dataset)
@@ -87,9 +87,13 @@ def cmd_net(args) -> int:
         result = gather(config, ds, args.loop, work, out, launcher, RunOptions(figures=not args.no_figures),
                         replace=args.force)
         seconds = time.perf_counter() - start
-    finally:
-        if not args.keep_work:
-            remove_work(work)
+    except NetRunError:
+        raise                    # its message names the failing robot's log, kept in the work directory
+    except BaseException:
+        remove_work(work)
+        raise
+    if not args.keep_work:
+        remove_work(work)
     rejected = {name: sum(r["messages_rejected"].values()) for name, r in result["net"]["robots"].items()}
     print(f"{rounds} rounds over zenoh ({result['net']['mode']}) in {seconds:.1f} s; share %: team "
           f"{result['team_share_percent']:.1f}; rejected messages {rejected}")

@@ -241,6 +241,12 @@ class Launcher:
         if line is None:
             rc = inc.proc.wait()
             inc.done = True
+            if inc.killed_at is None and rc < 0:       # killed by a signal not from net: a death, the team goes on
+                inc.killed_at = st.round
+                self.events.append({"robot": source_name(rid), "event": "died", "round": st.round,
+                                    "signal": -rc, "incarnation": number})
+                self.say(f"net: robot {rid} (pid {inc.proc.pid}) died of signal {-rc} after round {st.round}")
+                return
             if inc.killed_at is None and rc != 0:
                 tail = inc.log.read_text(errors="replace").strip().splitlines()[-3:]
                 raise NetRunError(f"robot {rid} (incarnation {number}) failed with exit status {rc}: "

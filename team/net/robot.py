@@ -64,6 +64,7 @@ KEEP_ALIVE = 4             # keep-alive messages per lease
 CHECKPOINT_EVERY = 100
 START_TIMEOUT = 120.0      # seconds to wait for every teammate before round 0
 STALL_TIMEOUT = 300.0      # seconds a barrier may wait in all (teammates alive but silent): a bug
+RESEND_AFTER = 1.0         # seconds of waiting at a barrier before the last marker is sent again
 LATENCY_SAMPLES = 20000    # delivery latencies kept per robot (the first ones)
 
 
@@ -133,6 +134,7 @@ class NetRobot:
         self._alive = set()                      # teammates whose liveliness token is up
         self._barrier = set()
         self._deaths = []                        # (teammate, our round) when its token went
+        self._last_count = 0                     # keyframes sent in the last round done (its marker's count)
         self.resumed_from = None
         self._sent_before = dict(self.sent)      # what earlier incarnations sent (from the checkpoint)
 
@@ -352,10 +354,15 @@ class NetRobot:
         return True
 
     def _wait_barrier(self, t: int) -> None:
-        start = time.monotonic()
+        start = resent = time.monotonic()
         self._drain()
         while not self._ready(t):
-            if time.monotonic() - start > STALL_TIMEOUT:
+            now = time.monotonic()
+            if now - resent > RESEND_AFTER:     # a marker lost in a reconnection must not stall two robots
+                self._publish("marker", wire.marker(self.run_id, self.id, self.incarnation, self._next_seq(), t - 1,
+                                                    self._last_count, time.time_ns()))
+                resent = now
+            if now - start > STALL_TIMEOUT:
                 raise RuntimeError(f"robot {self.id} waited {STALL_TIMEOUT:.0f} s at round {t} for robots "
                                    f"{sorted(self._barrier)} (alive {sorted(self._alive)}, markers {self._latest})")
             self._drain(timeout=0.05)
@@ -398,6 +405,7 @@ class NetRobot:
                     count += 1
             self._publish("marker", wire.marker(self.run_id, self.id, self.incarnation, self._next_seq(), t, count,
                                                 time.time_ns()))
+            self._last_count = count
             self.next_round = t + 1
             if self.next_round % self.trace_every == 0 or self.next_round == rounds:
                 x, z = self.robot.share()
