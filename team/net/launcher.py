@@ -20,6 +20,7 @@ when complete, like every run.
 
 from __future__ import annotations
 
+import json
 import os
 import queue
 import secrets
@@ -42,7 +43,7 @@ from common.files import StagedDirectory, copy_file, write_json
 from memory import GrowingNeuralGas
 from team.experiments.observers import Bandwidth, ShareTrace
 from team.experiments.run import (RESULT_FORMAT, RESULT_FORMAT_VERSION, AppearanceReference, RunOptions,
-                                  _pooled_agreement, check_run_dir, robot_summary, write_figures)
+                                  _pooled_agreement, robot_summary, write_figures)
 from team.experiments.sweep import dataset_record
 from team.net.robot import CHECKPOINT_EVERY, LEASE_MS, summarise_latency
 from team.net.wire import REASONS
@@ -300,7 +301,6 @@ class Launcher:
 
 
 def _reports(work: Path, rid: int) -> list:
-    import json
     name = source_name(rid)
     out = []
     k = 0
@@ -311,7 +311,6 @@ def _reports(work: Path, rid: int) -> list:
 
 
 def _final_memory(work: Path, rid: int) -> Path:
-    import json
     name = source_name(rid)
     final = work / name / f"{name}_memory.npz"
     if final.exists():
@@ -413,7 +412,6 @@ def gather(config: TeamConfig, dataset, loop: bool, work: Path, out: Path, launc
 def _received_at_end(work: Path, rid: int, last: dict, dead: bool) -> int:
     if not dead:
         return int(last.get("keyframes_received", 0))
-    import json
     name = source_name(rid)
     return int(json.loads((work / name / f"{name}_checkpoint.json").read_text())["keyframes_received"])
 
