@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -107,6 +108,7 @@ def main() -> int:
           f"p99 {np.percentile(lat, 99):.2f} ms")
     print(f"rounds/s: zenoh processes {rps_net:.1f} ({span:.1f} s of rounds; {net_seconds:.1f} s with start-up), "
           f"in-process team {rps_local:.1f}: zenoh / in-process {rps_net / rps_local:.2f}")
+    shutil.rmtree(work, ignore_errors=True)
     ok = received == expected and rejected == 0
     if not ok:
         print("FAIL: not every message sent was received (or some were rejected)")

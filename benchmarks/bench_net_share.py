@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -74,6 +75,7 @@ def main() -> int:
         print(f"period {period}: in-process {lm:.1f}% [{llo:.1f}, {lhi:.1f}], zenoh free-running {nm:.1f}% "
               f"[{nlo:.1f}, {nhi:.1f}]: {verdict}")
         print(f"  per seed in-process {[round(v, 1) for v in local]}, zenoh {[round(v, 1) for v in net]}")
+    shutil.rmtree(out, ignore_errors=True)
     return 0 if ok else 1
 
 

@@ -49,7 +49,8 @@ def cmd_robot(args) -> int:
                      rounds=rounds, key=key, out=Path(args.out), listen=_endpoints(args.listen, "--listen"),
                      connect=_endpoints(args.connect, "--connect"), lockstep=args.lockstep,
                      realtime_fps=(args.fps or fps) if args.realtime else None, checkpoint_every=args.checkpoint_every,
-                     incarnation=args.incarnation, frame_skip=args.frame_skip, hold_at=args.hold_at, say=say)
+                     incarnation=args.incarnation, frame_skip=args.frame_skip, hold_at=args.hold_at,
+                     start_timeout=args.start_timeout, say=say)
     robot.run()
     say(f"robot {args.id} done: {robot.next_round} rounds; sent {robot.sent}; received {robot.receiver.accepted}; "
         f"rejected {sum(robot.receiver.rejected.values())}; memory in {args.out}/{robot.robot.name}_memory.npz")
@@ -133,6 +134,8 @@ def add_commands(sub) -> None:
     p.add_argument("--key-file", required=True, help="the team key (64 hex characters; 'net' makes one per run)")
     p.add_argument("--incarnation", type=whole("--incarnation", 0), default=0,
                    help="0 starts afresh; K > 0 resumes from the checkpoint in --out as incarnation K")
+    p.add_argument("--start-timeout", type=positive_number("--start-timeout"), default=120,
+                   help="seconds to wait for every teammate before round 0 (default 120)")
     p.add_argument("--camera", type=positive("--camera"), default=None, help="the dataset robot whose frames it sees (default --id)")
     p.add_argument("--hold-at", type=whole("--hold-at", 0), default=None, help=argparse_suppress())
     p.set_defaults(func=cmd_robot, paths=("dataset", "out", "key_file"))

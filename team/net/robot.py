@@ -97,7 +97,8 @@ class NetRobot:
     def __init__(self, *, robot_id: int, team: tuple, frames, period: int, seed: int, rounds: int, key: bytes,
                  out: Path, listen=(), connect=(), lockstep: bool = False, realtime_fps: float | None = None,
                  checkpoint_every: int = CHECKPOINT_EVERY, incarnation: int = 0, frame_skip: bool = False,
-                 trace_every: int = 10, hold_at: int | None = None, say=print):
+                 trace_every: int = 10, hold_at: int | None = None, start_timeout: float = START_TIMEOUT,
+                 say=print):
         self.config = TeamConfig(team=tuple(team), period=period, seed=seed, rounds=rounds,
                                  gng=GNGParams(skip_same_winner=True) if frame_skip else GNGParams())
         self.config.validate()
@@ -114,6 +115,7 @@ class NetRobot:
         self.lockstep, self.realtime_fps = lockstep, realtime_fps
         self.checkpoint_every, self.incarnation = checkpoint_every, incarnation
         self.trace_every, self.hold_at, self.say = trace_every, hold_at, say
+        self.start_timeout = start_timeout
         mem_rng, choice_rng = self.config.streams()[robot_id]
         self.robot = Robot(robot_id, self.sources, self.config.gng, mem_rng, choice_rng,
                            strategy=self.config.make_strategy())
@@ -305,7 +307,7 @@ class NetRobot:
     def _handshake(self) -> None:
         """Hellos until every teammate has said it heard everyone (see the module docstring)."""
         others = set(self.team) - {self.id}
-        deadline = time.monotonic() + START_TIMEOUT
+        deadline = time.monotonic() + self.start_timeout
         said = None
         while True:
             heard_all = others <= set(self._hellos)
@@ -318,9 +320,9 @@ class NetRobot:
                 break
             if time.monotonic() > deadline:
                 missing = sorted(others - {r for r, ready in self._hellos.items() if ready})
-                raise NetError(f"robot {self.id}: robots {','.join(map(str, missing))} did not answer within "
-                               f"{START_TIMEOUT:.0f} s: start every robot of --team, with endpoints that reach "
-                               f"each other (--listen, --connect)")
+                raise NetError(f"robot {self.id}: teammates {','.join(map(str, missing))} did not answer within "
+                               f"{self.start_timeout:g} s (--start-timeout): start every robot of --team, with "
+                               f"endpoints that reach each other (--listen, --connect)")
             self._drain(timeout=0.05)
         self._barrier = set(others)
 
