@@ -21,6 +21,7 @@ bench: setup
 	$(PY) benchmarks/bench_sim.py
 	$(PY) benchmarks/bench_gng.py
 	$(PY) benchmarks/bench_team.py
+	$(PY) benchmarks/bench_net.py --robots 5 --rounds 300
 
 textures: setup
 	$(PY) -m sim.textures
