@@ -135,3 +135,22 @@ def test_random_mutations_of_a_signed_message_are_rejected_or_valid_never_a_cras
             assert msg.kind == wire.KEYFRAME and msg.sender == 2 and msg.shape == (60, 80)
             outcomes.add("accepted")
     assert {"malformed", "pixels", "version", "accepted"} <= outcomes, outcomes
+
+
+def test_a_restarted_receiver_keeps_its_sequence_numbers_and_refuses_keyframes_older_than_its_join():
+    rx = wire.Receiver(KEY, RUN, TEAM, SOURCES, me=1)
+    key = wire.key_expr(RUN, "keyframe", 2)
+    assert rx.accept(key, wire.encode(_keyframe(seq=5), KEY)) is not None
+    again = wire.Receiver(KEY, RUN, TEAM, SOURCES, me=1)
+    again.restore(json_round_trip(rx.state()))
+    again.min_round = 20
+    assert again.accept(key, wire.encode(_keyframe(seq=5), KEY)) is None       # replayed after the restart
+    assert again.accept(key, wire.encode(_keyframe(seq=9), KEY)) is None       # round 14: before its join
+    assert again.rejected["replay"] == 2
+    late = wire.WireMessage(**{**_keyframe(seq=10).__dict__, "round": 25})
+    assert again.accept(key, wire.encode(late, KEY)) is not None
+
+
+def json_round_trip(d):
+    import json
+    return json.loads(json.dumps(d))

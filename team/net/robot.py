@@ -175,6 +175,7 @@ class NetRobot:
         self.trace = ck["trace"]
         self.history = ck.get("history", [])
         self.resumed_from = ck["round"]
+        self.receiver.restore(ck.get("receiver", {}))
         self._sent_before = dict(self.sent)
 
     def write_checkpoint(self) -> None:
@@ -192,6 +193,7 @@ class NetRobot:
             "choice_rng": self.robot.choice_rng.bit_generator.state, "seq": self.seq,
             "keyframes_received": self.robot.received, "sent": self.sent, "keyframe_bytes": self.keyframe_bytes,
             "wire_bytes": self.wire_bytes, "trace": self.trace, "config": self.config.to_dict(),
+            "receiver": self.receiver.state(),
             "history": self.history})
         if old and old != name:
             (self.out / old).unlink(missing_ok=True)
@@ -234,6 +236,8 @@ class NetRobot:
             if rid is None or rid == self.id or rid not in self.order:
                 return
             if payload.endswith("PUT"):
+                if rid not in self._alive and self.next_round > 0:
+                    self.say(f"robot {self.id} sees robot {rid} join at round {self.next_round}")
                 self._alive.add(rid)
             else:
                 self._alive.discard(rid)
@@ -338,6 +342,7 @@ class NetRobot:
         if heard:
             self.next_round = max(self.next_round, max(heard) + 1)
         self.start_round = self.next_round
+        self.receiver.min_round = self.next_round - 1     # older keyframes are replays to this incarnation
         self.say(f"robot {self.id} incarnation {self.incarnation} resumed from its checkpoint of round "
                  f"{self.resumed_from}, joining at round {self.next_round}")
         self._pending = {k: v for k, v in self._pending.items() if k[0] >= self.next_round - 1}

@@ -38,7 +38,9 @@ not in the team), ``kind``, ``shape`` (a keyframe not 60 x 80), ``dtype``, ``sou
 the team's sources in order), ``provenance`` (not finite, negative, or not summing to 1
 within :data:`PROVENANCE_TOLERANCE`), ``pixels`` (NaN, inf or outside [0, 1]). Then
 :class:`Receiver` drops ``replay`` (a sequence number not above the last accepted one of
-that sender's incarnation, or an incarnation older than one already heard). The MAC is
+that sender's incarnation, an incarnation older than one already heard, or a keyframe of a
+round before ``min_round``: a restarted robot keeps the sequence numbers it had accepted in
+its checkpoint and takes no keyframe older than its own join). The MAC is
 checked before any field past the fixed prefix is trusted; nothing is ever unpickled.
 """
 
@@ -255,6 +257,7 @@ class Receiver:
         self.rejected = dict.fromkeys(REASONS, 0)
         self.accepted = dict.fromkeys(KINDS.values(), 0)
         self._last = {}          # sender -> (incarnation, last seq accepted)
+        self.min_round = 0       # keyframes of earlier rounds are replays (a restarted robot's: older than it)
 
     def accept(self, key: str, payload: bytes) -> WireMessage | None:
         """The message, or None when rejected (and counted)."""
@@ -269,6 +272,8 @@ class Receiver:
         return msg
 
     def _check_fresh(self, msg: WireMessage) -> None:
+        if msg.kind == KEYFRAME and msg.round < self.min_round:
+            raise Rejected("replay", f"a keyframe of round {msg.round}, before round {self.min_round}")
         last = self._last.get(msg.sender)
         if last is not None:
             inc, seq = last
@@ -276,6 +281,13 @@ class Receiver:
                 raise Rejected("replay", f"robot {msg.sender} incarnation {msg.incarnation} seq {msg.seq} "
                                          f"after incarnation {inc} seq {seq}")
         self._last[msg.sender] = (msg.incarnation, msg.seq)
+
+    def state(self) -> dict:
+        """What a checkpoint keeps: the last (incarnation, seq) accepted per sender."""
+        return {str(k): list(v) for k, v in self._last.items()}
+
+    def restore(self, state: dict) -> None:
+        self._last = {int(k): (int(v[0]), int(v[1])) for k, v in state.items()}
 
 
 def read_key_file(path) -> bytes:
