@@ -389,3 +389,18 @@ def test_a_bug_shows_its_traceback_and_bad_input_one_line(small_dataset, tmp_pat
     monkeypatch.setattr(learn, "run_team", elsewhere)
     with pytest.raises(PermissionError):  # not the user's path: a bug or a broken install
         cli.main(argv)
+
+
+def test_every_command_has_a_help_that_prints():
+    # argparse formats help strings with %: a stray one breaks --help of every command.
+    import argparse
+
+    from team.cli import build_parser
+
+    parser = build_parser()
+    assert "dataset" in parser.format_help()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    assert {"dataset", "learn", "sweep", "links", "net", "robot"} <= set(sub.choices)
+    for name, command in sub.choices.items():
+        text = command.format_help()
+        assert text.startswith("usage: robot-team " + name), name

@@ -48,7 +48,7 @@ def cmd_links(args) -> int:
 
 def add_commands(sub) -> None:
     d = LinksScale()
-    p = sub.add_parser("links", help="share, teammate %, unseen-area recognition and bytes against link range and "
+    p = sub.add_parser("links", help="share, teammate %%, unseen-area recognition and bytes against link range and "
                                      "loss, by team size, with and without relaying (resumable)")
     p.add_argument("--out", required=True)
     p.add_argument("--teams", type=int_list("--teams", minimum=2), default=list(d.teams),
