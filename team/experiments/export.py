@@ -6,7 +6,8 @@ A dataset goes through :func:`sim.export.export_dataset`. A run directory (``lea
 round's time in the dataset (round / fps, from ``result.json``'s ``bandwidth.fps``):
 
 - ``/keyframes``: every keyframe message sent (JSON, schema ``robot_team.Keyframe``:
-  sender, round, strategy, recipients, provenance by source), and its image on
+  sender, round, strategy, recipients, provenance by source, hops and origin, and with a
+  link model (``--comms``) each recipient's fate), and its image on
   ``/keyframes/image`` as a ``foxglove.RawImage`` ``mono8`` 80x60 (the float32 keyframe
   in [0, 1] rounded to 8 bits);
 - ``/robot<i>/memory``: at every round the share trace samples, the robot's node count,
@@ -32,7 +33,9 @@ from team.experiments.run import check_result
 
 KEYFRAME_PROPS = {"sender": {"type": "string"}, "round": {"type": "integer"}, "strategy": {"type": "string"},
                   "recipients": {"type": "array", "items": {"type": "string"}},
-                  "provenance": {"type": "object", "additionalProperties": {"type": "number"}}}
+                  "provenance": {"type": "object", "additionalProperties": {"type": "number"}},
+                  "hops": {"type": "integer"}, "origin": {"type": "string"},
+                  "fates": {"type": "object", "additionalProperties": {"type": "string"}}}
 MEMORY_PROPS = {"round": {"type": "integer"}, "nodes": {"type": "integer"}, "share_percent": {"type": "number"},
                 "composition": {"type": "object", "additionalProperties": {"type": "integer"}}}
 SHARE_PROPS = {"round": {"type": "integer"}, "team_share_percent": {"type": "number"}}
@@ -126,6 +129,10 @@ def export_run(path, mcap, force: bool = False, progress: bool = True, say=print
     if messages is not None:
         sources = [str(s) for s in messages["sources"]]
         images = keyframe_images(messages["image"])
+        fates = {}  # message index -> {recipient: fate} (a run with a link model, --comms)
+        if "fate_message" in messages:
+            for i, who, fate in zip(messages["fate_message"], messages["fate_recipient"], messages["fate"]):
+                fates.setdefault(int(i), {})[str(who)] = str(fate)
         for i in range(len(messages["round"])):
             events.append((int(messages["round"][i]), 0, "/keyframes", i))
     events.sort(key=lambda e: (e[0], e[1]))
@@ -153,6 +160,10 @@ def export_run(path, mcap, force: bool = False, progress: bool = True, say=print
                            "recipients": recipients.split(",") if recipients else
                            [f"robot{r}" for r in result["team"] if f"robot{r}" != sender],
                            "provenance": {s: float(p) for s, p in zip(sources, messages["provenance"][i])}}
+                    if "hops" in messages:
+                        msg.update(hops=int(messages["hops"][i]), origin=str(messages["origin"][i]))
+                    if fates:
+                        msg["fates"] = fates.get(i, {})
                     keyframes.log(msg, log_time=when)
                     image.log(RawImage(timestamp=timestamp(t), frame_id=f"{sender}/camera", width=w, height=h,
                                        encoding="mono8", step=w, data=images[i].tobytes()),

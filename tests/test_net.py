@@ -1,0 +1,225 @@
+"""Robots as separate processes over zenoh (robot-team net / robot): the in-process team is
+the reference. Every process talks on loopback only, is bounded by a timeout and is ended
+by its pid; the tests wait on lines the programs print, never on sleeps."""
+
+import json
+
+import pytest
+
+from tests.conftest import run_cli
+
+
+def _memories(d, team):
+    return {r: (d / f"robot{r}_memory.npz").read_bytes() for r in team}
+
+
+def test_lockstep_memories_are_byte_identical_to_learn(small_dataset, tmp_path):
+    common = ["--team", "1,2,3", "--period", "5", "--seed", "3", "--no-figures"]
+    learned = run_cli("learn", small_dataset.path, *common, "--out", tmp_path / "learn", "--quiet", timeout=300)
+    assert learned.returncode == 0, learned.stderr
+    net = run_cli("net", small_dataset.path, *common, "--out", tmp_path / "net", "--lockstep", timeout=300)
+    assert net.returncode == 0, net.stderr + net.stdout
+    assert _memories(tmp_path / "net", (1, 2, 3)) == _memories(tmp_path / "learn", (1, 2, 3))
+    a = json.loads((tmp_path / "learn" / "result.json").read_text())
+    b = json.loads((tmp_path / "net" / "result.json").read_text())
+    assert b["transport"] == "zenoh" and b["net"]["mode"] == "lockstep"
+    assert {k: v for k, v in b.items() if k not in ("transport", "net")} == a
+    robots = b["net"]["robots"]
+    sent = {name: r["messages_sent"]["keyframe"] for name, r in robots.items()}
+    assert sent == {"robot1": 40, "robot2": 40, "robot3": 40}         # 200 rounds / period 5
+    for name, r in robots.items():
+        assert r["messages_received"]["keyframe"] == sum(v for n, v in sent.items() if n != name)
+        assert r["messages_received"]["marker"] == 2 * 200
+        assert sum(r["messages_rejected"].values()) == 0
+        assert r["rounds_completed"] == 200 and len(r["incarnations"]) == 1
+
+
+def test_bad_faults_are_refused_naming_the_option():
+    from team.net.launcher import check_faults, parse_faults
+    from team.team import TeamConfigError
+    team = (1, 2, 3)
+    for kill, resume, words in [(None, "2@100", "resumes only after a --kill"), ("9@100", None, "robot 9 is not in"),
+                                ("2@150", "2@100", "is not after --kill"), ("1@50,2@60,3@70", None, "one alive"),
+                                ("2@x", None, "write ID@ROUND"), ("2@900", None, "between 1 and 199"),
+                                ("2@50,2@90", "2@60", None), ("2@50,2@90", "2@60,2@95", None),
+                                ("2@50,2@90", "2@95,2@99", "comes before --resume")]:
+        def check():
+            check_faults(parse_faults(kill, "--kill", team, 200), parse_faults(resume, "--resume", team, 200), team)
+        if words is None:
+            check()
+        else:
+            with pytest.raises(TeamConfigError, match=words):
+                check()
+    assert parse_faults("2@300,2@700,1@5", "--kill", team, 800) == {2: [300, 700], 1: [5]}
+
+
+def test_net_refuses_a_bad_fault_in_one_line_before_starting_anything(small_dataset, tmp_path, capsys):
+    import signal
+    from team.cli import main
+    before = signal.getsignal(signal.SIGTERM)
+    try:
+        code = main(["net", str(small_dataset.path), "--team", "1,2,3", "--out", str(tmp_path / "x"),
+                     "--resume", "2@100"])
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    err = capsys.readouterr().err
+    assert code == 2 and "resumes only after a --kill" in err and len(err.strip().splitlines()) == 1, err
+    assert list(tmp_path.iterdir()) == []
+
+
+class _Lines:
+    """The lines a running program prints, read by a thread; ``wait`` for one (bounded)."""
+
+    def __init__(self, proc):
+        import queue
+        import threading
+        self.proc, self.seen, self._q = proc, [], queue.SimpleQueue()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self._q.put(line.decode().rstrip("\n"))
+        self._q.put(None)
+
+    def wait(self, match, timeout=120.0):
+        import queue
+        import re
+        import time
+        end = time.monotonic() + timeout
+        while True:
+            try:
+                line = self._q.get(timeout=max(0.0, end - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"no line matching {match!r} within {timeout} s; last: {self.seen[-5:]}")
+            if line is None:
+                raise AssertionError(f"the program ended before a line matching {match!r}; last: {self.seen[-5:]}")
+            self.seen.append(line)
+            m = re.fullmatch(match, line)
+            if m:
+                return m
+
+
+def _finish(proc, lines, timeout=180):
+    try:
+        lines.wait(r"results in .*", timeout=timeout)
+        assert proc.wait(timeout=timeout) == 0, proc.stderr.read().decode()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_kill_and_resume_a_robot_from_its_checkpoint(small_dataset, tmp_path):
+    from memory import GrowingNeuralGas
+    from tests.conftest import popen_cli
+    rounds = 900
+    proc = popen_cli("net", small_dataset.path, "--team", "1,2,3", "--period", "5", "--seed", "3", "--rounds", rounds,
+                     "--loop", "--lockstep", "--realtime", "--fps", "300", "--kill", "2@200", "--resume", "2@400",
+                     "--out", tmp_path / "run", "--no-figures", "--timeout", "300")
+    lines = _Lines(proc)
+    lines.wait(r"net: SIGKILL robot 2 \(pid \d+\) at round 200")
+    lines.wait(r"robot [13] sees robot 2 leave at round 20[01]")       # the survivors leave it out of the barrier
+    joined = int(lines.wait(r"robot 2 incarnation 1 resumed from its checkpoint of round 200, joining at round (\d+)")
+                 .group(1))
+    _finish(proc, lines)
+    result = json.loads((tmp_path / "run" / "result.json").read_text())
+    r2 = result["net"]["robots"]["robot2"]
+    assert [i["state"] for i in r2["incarnations"]] == ["killed", "done"]
+    assert r2["incarnations"][0]["killed_at"] == 200 and r2["incarnations"][1]["resumed_from_checkpoint"] == 200
+    assert r2["incarnations"][1]["start_round"] == joined >= 200
+    for name, r in result["net"]["robots"].items():
+        assert r["rounds_completed"] == rounds, name
+    # nothing checkpointed is lost: its memory went on from the checkpoint's inputs (200 own frames and the
+    # keyframes received by then) with its own frames from the join and every keyframe received since
+    mem = GrowingNeuralGas.load(tmp_path / "run" / "robot2_memory.npz")
+    me = next(r for r in result["robots"] if r["name"] == "robot2")
+    assert mem.n_inputs_ == 200 + (rounds - joined) + me["keyframes_received"]
+    assert r2["incarnations"][1]["keyframes_received"] == me["keyframes_received"]
+    assert "events" not in result["config"]        # it came back: not a death of the config
+
+
+def test_a_hung_robot_does_not_stall_the_team_beyond_the_lease(small_dataset, tmp_path):
+    import os
+    import signal
+    from tests.conftest import popen_cli
+    proc = popen_cli("net", small_dataset.path, "--team", "1,2,3", "--period", "5", "--seed", "3", "--rounds", 1000,
+                     "--loop", "--lockstep", "--realtime", "--fps", "400", "--out", tmp_path / "run", "--no-figures",
+                     "--timeout", "300")
+    lines = _Lines(proc)
+    pid = int(lines.wait(r"net: robot 3 incarnation 0 pid (\d+) .*").group(1))
+    lines.wait(r"robot 3 round 100")
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        lines.wait(r"robot 1 sees robot 3 leave at round \d+")
+        lines.wait(r"robot 1 round 500")           # the others go on while it hangs
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    _finish(proc, lines)
+    result = json.loads((tmp_path / "run" / "result.json").read_text())
+    for name, r in result["net"]["robots"].items():
+        assert r["rounds_completed"] == 1000 and len(r["incarnations"]) == 1, name
+
+
+def test_an_impostor_fuzzing_the_keyframes_is_rejected_and_counted_and_gets_nothing_in(small_dataset, tmp_path,
+                                                                                       capsys):
+    import secrets
+    import subprocess
+    import sys
+    from tests.conftest import ROOT, popen_cli
+    key = tmp_path / "team.key"
+    key.write_text(secrets.token_hex(32))
+    rounds, common = 2000, ["--team", "1,2,3", "--period", "5", "--seed", "3", "--loop", "--no-figures"]
+    proc = popen_cli("net", small_dataset.path, *common, "--rounds", rounds, "--lockstep", "--realtime", "--fps", "300",
+                     "--key-file", key, "--out", tmp_path / "run", "--timeout", "300")
+    lines = _Lines(proc)
+    endpoints = [lines.wait(rf"net: robot {r} incarnation 0 pid \d+ listening on (\S+)").group(1) for r in (1, 2, 3)]
+    lines.wait(r"robot 1 round 100")
+    fuzzers = [subprocess.Popen([sys.executable, "-m", "team.net.fuzz", "--connect", ",".join(endpoints), "--team",
+                                 "1,2,3", "--as", "1", "--seed", str(k), "--out", tmp_path / f"fuzz{k}.json"]
+                                + (["--key-file", str(key)] if k else []), cwd=ROOT, stdout=subprocess.PIPE, text=True)
+               for k in (0, 1)]                 # 0: an outsider without the key; 1: with the team key
+    try:
+        for f in fuzzers:
+            assert f.wait(timeout=120) == 0
+    finally:
+        for f in fuzzers:
+            if f.poll() is None:
+                f.kill()
+    _finish(proc, lines)
+    result = json.loads((tmp_path / "run" / "result.json").read_text())
+    docs = [json.loads((tmp_path / f"fuzz{k}.json").read_text()) for k in (0, 1)]
+    assert {"random bytes", "truncated header", "10 MB payload", "NaN pixels", "provenance off the simplex",
+            "forged sender id", "replay of a real message", "without the team key"} <= set(docs[0]["sent"])
+    for name, r in result["net"]["robots"].items():
+        expected = {}
+        for doc in docs:
+            for rid, reasons in doc["expected"].items():
+                if f"robot{rid}" != name:       # a robot does not listen to its own key expression
+                    for reason, n in reasons.items():
+                        expected[reason] = expected.get(reason, 0) + n
+        got = {k: v for k, v in r["messages_rejected"].items() if v}
+        assert got == expected, name
+        # every teammate's keyframe arrived and nothing else got in: 2000 rounds / period 5 from each of two
+        assert r["messages_received"]["keyframe"] == 2 * 400 and r["messages_received"]["marker"] == 2 * rounds
+        assert r["rounds_completed"] == rounds and [i["state"] for i in r["incarnations"]] == ["done"]
+    with capsys.disabled():
+        for doc in docs:
+            print(f"\nfuzz {'with' if doc['team_key'] else 'without'} the team key: sent {doc['sent']}")
+        print("rejected by reason: " + "; ".join(f"{n} {r['messages_rejected']}" for n, r in
+                                                 result["net"]["robots"].items()))
+
+
+def test_robot_refuses_bad_input_in_one_line(small_dataset, tmp_path, capsys):
+    from team.commands.net import main
+    key = tmp_path / "team.key"
+    key.write_text("ab" * 32)
+    base = ["robot", "--dataset", str(small_dataset.path), "--team", "1,2", "--out", str(tmp_path / "r")]
+    bad_key = tmp_path / "bad.key"
+    bad_key.write_text("not hex")
+    for args, words in [(["--id", "3", "--key-file", str(key)], "--id 3 is not in --team 1,2"),
+                        (["--id", "1", "--key-file", str(bad_key)], "is not a team key"),
+                        (["--id", "1", "--key-file", str(key), "--connect", "127.0.0.1:80"], "is not a zenoh endpoint"),
+                        (["--id", "1", "--key-file", str(key), "--incarnation", "1"], "has no checkpoint to resume")]:
+        assert main(base + args) == 2
+        err = capsys.readouterr().err
+        assert words in err and len(err.strip().splitlines()) == 1, err
