@@ -143,3 +143,22 @@ def test_export_bad_input_gets_one_line(tmp_path, small_dataset, capsys):
     assert (tmp_path / "old.mcap").read_bytes() == b"keep"
     assert "without --log-messages" not in one_line("export", tmp_path / "file", "--mcap", tmp_path / "y.mcap")
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_run_export_with_a_link_model_has_each_recipients_fate(tmp_path, small_dataset):
+    from team.experiments.export import export
+
+    run = tmp_path / "run"
+    res = run_cli("learn", small_dataset.path, "--team", "1,2,3", "--period", 10, "--rounds", 100,
+                  "--comms", "loss=0.5", "--log-messages", "--no-figures", "--out", run, "--quiet", timeout=300)
+    assert res.returncode == 0, res.stderr
+    export(run, tmp_path / "run.mcap", progress=False)
+    with np.load(run / "messages.npz") as z:
+        lost = int(np.sum(z["fate"] == "loss"))
+        delivered = int(np.sum(z["fate"] == "delivered"))
+    _, msgs = _read(tmp_path / "run.mcap")
+    keyframes = [json.loads(d) for topic, _, _, d in msgs if topic == "/keyframes"]
+    fates = [f for k in keyframes for f in k["fates"].values()]
+    assert lost > 0 and delivered > 0
+    assert fates.count("loss") == lost and fates.count("delivered") == delivered
+    assert all(k["hops"] >= 0 and k["origin"].startswith("robot") for k in keyframes)
