@@ -9,7 +9,9 @@ Layout of a dataset directory (DESIGN.md, "File formats"):
 - ``robot<i>.npz``: ``frames`` uint8 [N, *PREPROCESSED_SHAPE], ``poses`` float64 [N, 3]
   (x, y, yaw), ``t`` float64 [N]; written with fixed zip timestamps so equal data gives
   equal bytes;
-- ``robot<i>.mp4`` previews at render size, ``contact_sheet.png``, ``map.png``.
+- ``robot<i>.mp4`` previews at render size (H.264 when PyAV's libx264 is there, else mp4v;
+  the manifest's ``previews`` block says which: :mod:`sim.video`), ``contact_sheet.png``,
+  ``map.png``. Previews are not data: ``verify`` compares the npz files only.
 
 A dataset is written into a hidden ``.<name>.partial-<pid>`` directory beside ``--out``
 (``common.files.StagedDirectory``) and renamed into place only when complete, so an
@@ -17,6 +19,9 @@ interrupted run never leaves a directory that a reader takes for a dataset, and 
 runs racing for one ``--out`` only the first is kept. ``--force`` replaces only an
 earlier dataset (``common.files.check_output_dir``), never a directory holding anything
 else. Every file goes through ``common.files``' atomic writer.
+
+A dataset imported from footage (``sim.importer``) has the same robot files, NaN poses, and
+a manifest with ``"source": "imported"``, no seed or config, and its sources' checksums.
 
 Reading (:func:`open_dataset`) checks the manifest's whole schema first
 (:func:`validate_manifest`) and refuses robot files that are not regular files inside the
@@ -56,6 +61,8 @@ MAX_MANIFEST_BYTES = 1 << 20
 
 MANIFEST_KEYS = ("format", "format_version", "seed", "frames", "fps", "render_size", "frame_shape", "robots",
                  "versions", "gl", "config")
+MANIFEST_OPTIONAL_KEYS = ("previews",)  # the codec that wrote the previews (sim.video), when they were written
+PREVIEW_KEYS = ("codec", "container", "pix_fmt", "faststart", "encoder")
 ROBOT_ENTRY_KEYS = ("id", "area", "file", "sha256", "frames_sha256", "preview")
 # The files a dataset directory may hold: --force replaces a directory of these only.
 DATASET_FILE = re.compile(r"^(manifest\.json|contact_sheet\.png|map\.png|robot\d+\.(npz|mp4))$")
@@ -165,7 +172,7 @@ def disk_needed(config: SimConfig, previews: bool) -> tuple[int, int]:
     """(bytes per frame, fixed bytes) of a dataset on disk."""
     n = len(config.robots)
     per_frame = n * (FRAME_BYTES + POSE_BYTES)
-    if previews:  # mp4v previews: about a tenth of a byte per pixel per frame
+    if previews:  # previews: at most about a tenth of a byte per pixel per frame (H.264 about half that)
         per_frame += n * config.camera.width * config.camera.height // 10
     return per_frame, n * NPZ_OVERHEAD + PICTURES_BYTES
 
@@ -229,11 +236,12 @@ def _record_robots(config_dict: dict, robot_ids, out_dir: str, previews: bool, r
     thumbs_at = set(thumb_indices(n))
     thumbs = {r: [] for r in robot_ids}
     writers = {}
-    if previews:
-        fourcc = cv2.VideoWriter_fourcc(*"mp4v")
+    if previews:  # the codec ("h264" or "mp4v"), chosen once by record() (sim.video)
+        from sim.video import open_preview
+
         for r in robot_ids:
-            writers[r] = cv2.VideoWriter(str(Path(out_dir) / f"robot{r}.mp4"), fourcc, config.fps,
-                                         (config.camera.width, config.camera.height))
+            writers[r] = open_preview(Path(out_dir) / f"robot{r}.mp4", config.fps,
+                                      (config.camera.width, config.camera.height), previews)
     try:
         for k, tick in enumerate(sim.frames(n)):
             times[k] = tick[0].t
@@ -243,7 +251,7 @@ def _record_robots(config_dict: dict, robot_ids, out_dir: str, previews: bool, r
                     continue
                 frames[f.robot][k] = preprocess(f.rgb)
                 if previews:
-                    writers[f.robot].write(cv2.cvtColor(f.rgb, cv2.COLOR_RGB2BGR))
+                    writers[f.robot].write(f.rgb)
                 if k in thumbs_at:
                     thumbs[f.robot].append((k, f.t, f.rgb))
             if (k + 1) % 25 == 0 or k + 1 == n:
@@ -295,18 +303,23 @@ def split_robots(robots, jobs: int) -> list[tuple]:
     return [tuple(robots[i::jobs]) for i in range(jobs) if robots[i::jobs]]
 
 
-def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews: bool = True,
+def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews: bool | str = True,
              progress: bool = True, desc: str = "patrol") -> dict:
     """Record ``config``'s patrol into ``out_dir`` (an existing, empty directory).
 
     Returns the merged worker results. With ``jobs`` > 1 the cameras are split over that
-    many processes; frames are identical whatever the split.
+    many processes; frames are identical whatever the split. ``previews`` is False, a
+    preview codec (``"h264"``, ``"mp4v"``: :mod:`sim.video`) or True for the best one here.
     """
     from tqdm import tqdm
 
     from sim.gl import setup_gl
 
     config.validate()
+    if previews is True:
+        from sim.video import preview_codec
+
+        previews = preview_codec(config.camera.width, config.camera.height)[0]
     robots = list(config.robots)
     jobs = _resolve_jobs(jobs, len(robots))
     setup_gl(config.camera.gl)  # before this process (or a worker) imports mujoco
@@ -418,16 +431,23 @@ def record(config: SimConfig, out: Path, jobs: int | None = None, force: bool = 
         lap_speeds(config)  # a schedule beyond the wheels: one line naming --laps, before any work
     jobs = _resolve_jobs(jobs, len(config.robots))
     state = check_out(out, force)
+    codec = False
+    if previews:
+        from sim.video import preview_codec
+
+        codec, why_not = preview_codec(config.camera.width, config.camera.height)
+        if why_not:
+            print(f"previews: writing mp4v (MPEG-4 Part 2, which browsers do not play) instead of H.264: {why_not}")
     out = Path(out)
     _check_memory(config, jobs, f"--frames {config.frames}", "record fewer --frames or fewer --robots")
     _check_disk(config, previews, out.absolute().parent, f"--frames {config.frames} into --out {out}",
                 "record fewer --frames or choose an --out on a larger disk")
     try:
         with files.StagedDirectory(out, replace=(state == "own")) as tmp:
-            result = generate(config, tmp, jobs=jobs, previews=previews, progress=progress, desc=f"dataset {out.name}")
+            result = generate(config, tmp, jobs=jobs, previews=codec, progress=progress, desc=f"dataset {out.name}")
             write_sheet(tmp / "contact_sheet.png", config, result["thumbs"])
             write_map(tmp / "map.png", config, result["poses"])
-            files.write_json(tmp / MANIFEST, make_manifest(config, tmp, result), indent=2)
+            files.write_json(tmp / MANIFEST, make_manifest(config, tmp, result, codec), indent=2)
     except OSError as exc:
         if exc.errno == errno.ENOSPC:
             raise DatasetError(f"the disk of --out {out} is full (no space left on device): nothing was kept; "
@@ -436,7 +456,9 @@ def record(config: SimConfig, out: Path, jobs: int | None = None, force: bool = 
     return out
 
 
-def make_manifest(config: SimConfig, directory: Path, result: dict) -> dict:
+def make_manifest(config: SimConfig, directory: Path, result: dict, codec: str | bool = False) -> dict:
+    """The manifest; with previews written (``codec``), its ``previews`` block says which codec
+    wrote them (without previews the manifest is the one it always was)."""
     robots = []
     for r in config.robots:
         path = Path(directory) / f"robot{r}.npz"
@@ -456,7 +478,14 @@ def make_manifest(config: SimConfig, directory: Path, result: dict) -> dict:
         "versions": versions(),
         "gl": {"backend": result["gl"], "renderer": result["renderer"]},
         "config": config.to_dict(),
+        **({"previews": _previews_block(codec)} if codec else {}),
     }
+
+
+def _previews_block(codec: str) -> dict:
+    from sim.video import describe_codec
+
+    return describe_codec(codec)
 
 
 # ------------------------------------------------------------------ reading
@@ -470,8 +499,9 @@ def _safe_name(value, where: str, suffix: str) -> str:
     return name
 
 
-def validate_manifest(manifest) -> SimConfig:
-    """Check a manifest's whole schema and its consistency; returns its (strict) config.
+def validate_manifest(manifest) -> SimConfig | None:
+    """Check a manifest's whole schema and its consistency; returns its (strict) config, or
+    None for an imported dataset (``"source": "imported"``, :func:`validate_imported`).
 
     Raises :class:`DatasetError` for another format or version and :class:`SchemaError`
     naming the dotted key (``robots[0].sha256``, ``config.camera.width``) otherwise."""
@@ -487,7 +517,17 @@ def validate_manifest(manifest) -> SimConfig:
                           f"version {FORMAT_VERSION} (a whole number)")
     if version != FORMAT_VERSION:
         raise DatasetError(f"it is dataset format version {version}, this program reads version {FORMAT_VERSION}")
-    require_keys(m, "", MANIFEST_KEYS)
+    if "source" in m:
+        if m["source"] != "imported":
+            raise SchemaError(f"source is {describe(m['source'])}: the only source a manifest names is 'imported'")
+        validate_imported(m)
+        return None
+    require_keys(m, "", MANIFEST_KEYS, MANIFEST_OPTIONAL_KEYS)
+    if "previews" in m:
+        previews = require_object(m["previews"], "previews")
+        require_keys(previews, "previews", PREVIEW_KEYS)
+        if require_str(previews["codec"], "previews.codec") not in ("h264", "mp4v"):
+            raise SchemaError(f"previews.codec is {previews['codec']!r}, expected 'h264' or 'mp4v'")
     require_int(m["seed"], "seed", minimum=0)
     require_int(m["frames"], "frames", minimum=1)
     require_number(m["fps"], "fps")
@@ -548,6 +588,67 @@ def validate_manifest(manifest) -> SimConfig:
     return config
 
 
+IMPORTED_KEYS = ("format", "format_version", "source", "seed", "frames", "fps", "frame_shape", "robots", "sources",
+                 "versions")
+IMPORTED_ROBOT_KEYS = ("id", "area", "file", "sha256", "frames_sha256")
+IMPORTED_SOURCE_KEYS = ("robot", "area", "name", "path", "topic", "size", "sha256", "frames_read", "fps")
+
+
+def validate_imported(m: dict) -> None:
+    """The manifest of an imported dataset (``sim.importer``): no seed, no config; robots 1..n
+    named by the user's areas, and the sources they came from."""
+    from sim.importer import AREA_NAME, MAX_AREAS
+
+    require_keys(m, "", IMPORTED_KEYS)
+    if m["seed"] is not None:
+        raise SchemaError(f"seed is {describe(m['seed'])}, but an imported dataset has none (null)")
+    require_int(m["frames"], "frames", minimum=1)
+    fps = require_number(m["fps"], "fps")
+    if fps <= 0:
+        raise SchemaError(f"fps must be positive, got {fps}")
+    if require_list(m["frame_shape"], "frame_shape", length=2) != list(PREPROCESSED_SHAPE):
+        raise SchemaError(f"frame_shape is {m['frame_shape']}, this program reads frames of {list(PREPROCESSED_SHAPE)}")
+    for k, v in require_object(m["versions"], "versions").items():
+        require_str(v, f"versions.{k}")
+    entries = require_list(m["robots"], "robots")
+    if not 1 <= len(entries) <= MAX_AREAS:
+        raise SchemaError(f"robots holds {len(entries)} robots: an imported dataset holds 1-{MAX_AREAS}")
+    areas, files_ = [], set()
+    for i, entry in enumerate(entries):
+        where = f"robots[{i}]"
+        require_object(entry, where)
+        require_keys(entry, where, IMPORTED_ROBOT_KEYS)
+        if require_int(entry["id"], f"{where}.id") != i + 1:
+            raise SchemaError(f"{where}.id is {entry['id']}: an imported dataset's robots are 1..n in order")
+        if not AREA_NAME.match(require_str(entry["area"], f"{where}.area")) or entry["area"] in areas:
+            raise SchemaError(f"{where}.area {entry['area']!r} is not a plain area name, or is listed twice")
+        areas.append(entry["area"])
+        name = _safe_name(entry["file"], f"{where}.file", ".npz")
+        if name in files_:
+            raise SchemaError(f"{where}.file {name!r} is the file of two robots")
+        files_.add(name)
+        for key in ("sha256", "frames_sha256"):
+            if not _SHA256.match(require_str(entry[key], f"{where}.{key}")):
+                raise SchemaError(f"{where}.{key} must be 64 lowercase hex digits, got {describe(entry[key])}")
+    sources = require_list(m["sources"], "sources", length=len(entries))
+    for i, src in enumerate(sources):
+        where = f"sources[{i}]"
+        require_object(src, where)
+        require_keys(src, where, IMPORTED_SOURCE_KEYS)
+        if src["robot"] != i + 1 or src["area"] != areas[i]:
+            raise SchemaError(f"{where} is not the source of robots[{i}] (robot {i + 1}, area {areas[i]!r})")
+        for key in ("name", "path"):
+            require_str(src[key], f"{where}.{key}")
+        if src["topic"] is not None:
+            require_str(src["topic"], f"{where}.topic")
+        require_int(src["size"], f"{where}.size", minimum=0)
+        require_int(src["frames_read"], f"{where}.frames_read", minimum=1)
+        if src["fps"] is not None:
+            require_number(src["fps"], f"{where}.fps")
+        if not _SHA256.match(require_str(src["sha256"], f"{where}.sha256")):
+            raise SchemaError(f"{where}.sha256 must be 64 lowercase hex digits, got {describe(src['sha256'])}")
+
+
 @dataclass
 class Dataset:
     path: Path
@@ -569,8 +670,14 @@ class Dataset:
         return int(self.manifest["frames"])
 
     @property
-    def config(self) -> SimConfig:
-        if self._config is None:
+    def imported(self) -> bool:
+        """Whether it was imported from footage (``sim.importer``): no seed, no config, no poses."""
+        return self.manifest.get("source") == "imported"
+
+    @property
+    def config(self) -> SimConfig | None:
+        """The recording's config; None for an imported dataset, which has none."""
+        if self._config is None and not self.imported:
             self._config = validate_manifest(self.manifest)
         return self._config
 
@@ -665,6 +772,8 @@ def verify(path, jobs: int | None = None, progress: bool = True) -> list[str]:
 
     check_jobs(jobs)
     ds = open_dataset(path)
+    if ds.imported:
+        return verify_imported(ds)
     config = ds.config
     problems, present = [], []
     for r in ds.robots:
@@ -711,6 +820,32 @@ def verify(path, jobs: int | None = None, progress: bool = True) -> list[str]:
                 problems.append(f"robot{r}: {stored_path}: poses or times differ from their regeneration")
             elif sha256_file(stored_path) != ds._entry(r)["sha256"]:
                 problems.append(f"robot{r}: {stored_path} differs from its manifest checksum")
+    return problems
+
+
+def verify_imported(ds: Dataset) -> list[str]:
+    """An imported dataset cannot be regenerated: check each robot file against its manifest
+    checksums, and each source still at its recorded path against its size and sha256."""
+    problems = []
+    for entry, src in zip(ds.manifest["robots"], ds.manifest["sources"]):
+        r = entry["id"]
+        try:
+            path = ds.file(r)
+        except DatasetError as exc:
+            problems.append(f"robot{r}: {exc}")
+            continue
+        if sha256_file(path) != entry["sha256"]:
+            problems.append(f"robot{r}: {path} does not match its manifest checksum (corrupt or edited): "
+                            f"import it again with 'robot-team import'")
+            continue
+        frames = ds.load(r, check=False)["frames"]
+        if sha256_array(frames) != entry["frames_sha256"]:
+            problems.append(f"robot{r}: {path}: its frames do not match frames_sha256")
+        source = Path(src["path"])
+        if source.is_file():
+            if source.stat().st_size != src["size"] or sha256_file(source) != src["sha256"]:
+                problems.append(f"robot{r}: the source {source} has changed since it was imported "
+                                f"(size or sha256 differs from the manifest's)")
     return problems
 
 

@@ -36,7 +36,7 @@ from memory import NOISE_SOURCE, draw_memory, load_memory_arrays
 from sim.config import ROBOT_AREAS
 from team.experiments.baselines import CENTRAL, CentralMemory, NoSharing
 from team.experiments.figures import keyframe_montage
-from team.experiments.observers import FLOW_KEYS, Bandwidth, ForeignFlows, MessageLog, ShareTrace
+from team.experiments.observers import FLOW_KEYS, Bandwidth, CompositionTrace, ForeignFlows, MessageLog, ShareTrace
 from team.experiments.plots import plot_series
 from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, event_measures, measure, memory_measures
 from team.team import Team, TeamConfig, team_shares
@@ -80,12 +80,12 @@ class AppearanceReference:
     """The recorded frames that appearance labels are taken from (every 5th of each robot),
     flattened to float32 once per run, with their areas and squared norms."""
 
-    def __init__(self, recorded: dict):
+    def __init__(self, recorded: dict, area_names: dict = ROBOT_AREAS):
         refs, areas = [], []
         for rid, frames in sorted(recorded.items()):
             sub = np.asarray(frames)[::APPEARANCE_STRIDE]
             refs.append(sub.reshape(len(sub), -1).astype(np.float32) / np.float32(255.0))
-            areas += [ROBOT_AREAS[rid]] * len(sub)
+            areas += [area_names[rid]] * len(sub)
         self.frames = np.vstack(refs)
         self.areas = areas
         self.sq = np.einsum("ij,ij->i", self.frames, self.frames)
@@ -98,13 +98,13 @@ class AppearanceReference:
         return [self.areas[k] for k in nearest], rms
 
 
-def provenance_area(source: str) -> str:
+def provenance_area(source: str, area_names: dict = ROBOT_AREAS) -> str:
     if source == NOISE_SOURCE:
         return NOISE_SOURCE
-    return ROBOT_AREAS[int(source.removeprefix("robot"))]
+    return area_names[int(source.removeprefix("robot"))]
 
 
-def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference) -> dict:
+def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference, area_names: dict = ROBOT_AREAS) -> dict:
     shares = robot.shares()
     mem = robot.memory
     prov = mem.provenance_
@@ -113,7 +113,7 @@ def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference) -> d
     labels, agree, counted = [], 0, 0
     for i in range(shares["nodes"]):
         src = robot.sources[dominant[i]]
-        area = provenance_area(src)
+        area = provenance_area(src, area_names)
         labels.append({"node": i, "provenance": src, "provenance_weight": round(float(prov[i, dominant[i]]), 4),
                        "provenance_area": area, "appearance": appearance[i], "rms_distance": round(float(rms[i]), 4)})
         if src != NOISE_SOURCE:
@@ -122,7 +122,7 @@ def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference) -> d
     return {
         "id": robot.id,
         "name": robot.name,
-        "area": None if robot.blind else ROBOT_AREAS[robot.id],
+        "area": None if robot.blind else area_names[robot.id],
         "blind": robot.blind,
         **shares,
         "share_percent_late": trace.late_mean(trace.trace["robots"][robot.name]["share_percent"]),
@@ -163,17 +163,20 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     observers = [trace, bandwidth]
     flows = ForeignFlows(config) if options.instrument else None
     log = MessageLog() if options.log_messages else None
+    composition = CompositionTrace(config, options.trace_every) if options.log_messages else None
     query_trace = (QueryTrace(queries, query_every, [r for r, _, _ in config.events]) if queries is not None
                    else None)
     no_sharing = NoSharing(config) if queries is not None else None
     central = CentralMemory(config) if options.central else None
-    observers += [o for o in (flows, log, query_trace, no_sharing, central) if o is not None]
+    observers += [o for o in (flows, log, composition, query_trace, no_sharing, central) if o is not None]
     spec = config.comms_spec()
     places = source.places(walls=spec.walls) if spec is not None else None
     team = Team(config, observers=observers, places=places)
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
-    reference = AppearanceReference(source.recorded())  # built once, used for every robot
-    robots = [robot_summary(r, trace, reference) for r in team.robots]
+    # The areas by robot: the campus's, or an imported dataset's own names (sim.importer).
+    area_names = {**ROBOT_AREAS, **getattr(source, "areas", {})}
+    reference = AppearanceReference(source.recorded(), area_names)  # built once, used for every robot
+    robots = [robot_summary(r, trace, reference, area_names) for r in team.robots]
     sighted = [r for r in robots if not r["blind"]]
     means = team_shares(team.robots)
     result = {
@@ -218,7 +221,7 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
                 summary["dynamics"] = dict(flows.counts[summary["name"]])
     with StagedDirectory(out, replace=replace or owned) as tmp:
         if log is not None:
-            write_messages(tmp / "messages.npz", log.messages, team.bus.fate_log())
+            write_messages(tmp / "messages.npz", log.messages, team.bus.fate_log(), composition)
         for robot in team.robots:
             robot.memory.save(tmp / f"{robot.name}_memory.npz", own=robot.own)
         if no_sharing is not None:
@@ -233,15 +236,18 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     return result
 
 
-def write_messages(path: Path, messages, fates=()) -> None:
+def write_messages(path: Path, messages, fates=(), composition=None) -> None:
     """Every keyframe message of a run as plain arrays: sender, round, image, provenance,
     the strategy that chose it and its recipients (comma-separated names; "" for a
     broadcast to every teammate), its hop count and first sender (relaying); and every
     delivery's fate (``fate_message``: the message's index in these arrays,
     ``fate_recipient``, ``fate``: one of :data:`team.links.FATES`, ``fate_round``: the
-    round delivered or -1), one row per message and recipient."""
+    round delivered or -1), one row per message and recipient; with ``composition`` (a
+    :class:`CompositionTrace`), each robot's nodes by dominant source at every traced round
+    (``trace_round``, ``composition`` [samples, robots, sources], ``composition_robots``,
+    ``composition_sources``)."""
     fates = list(fates)
-    write_npz(path, {
+    write_npz(path, {**(composition.arrays() if composition is not None else {}),
         "sender": np.array([m.sender for m in messages], dtype="U16"),
         "round": np.array([m.round for m in messages], dtype=np.int64),
         "image": np.array([m.vector() for m in messages], dtype=np.float32).reshape(len(messages), -1),
