@@ -24,8 +24,10 @@ class AreaSpec:
     ``name`` is the area's name and also the ``name`` its ``Area`` class in
     :mod:`sim.world` registers under; ``origin`` is where the area's local frame sits
     on the campus (metres); ``group`` the MuJoCo geom group of the area's geoms and of
-    its robot (its camera draws that group only); ``shade_bgr`` the area's fill on the
-    map, ``colour_bgr`` its robot's trajectory on the map."""
+    its robot (its camera draws that group, and those of the areas in ``sees``);
+    ``shade_bgr`` the area's fill on the map, ``colour_bgr`` its robot's trajectory on the
+    map; ``sees`` the neighbouring areas its camera can see into (over a hedge, past a
+    gate), whose groups it draws too (sim.campus has the plan; README, "The campus")."""
 
     name: str
     robot: int
@@ -33,16 +35,18 @@ class AreaSpec:
     group: int
     shade_bgr: tuple[int, int, int]
     colour_bgr: tuple[int, int, int]
+    sees: tuple[str, ...] = ()
 
 
 # In this order the campus builds its areas and attaches its robots (and each area draws
 # its seed from the campus stream in this order): append, never reorder.
+# The origins lay the areas out as one campus (sim.campus: the plan, polygons, openings).
 AREA_SPECS: tuple[AreaSpec, ...] = (
     AreaSpec("corridor_a", 1, (0.0, 0.0), 0, (225, 225, 225), (200, 80, 30)),
-    AreaSpec("corridor_b", 2, (0.0, 8.0), 1, (150, 120, 110), (40, 160, 40)),
-    AreaSpec("passageway", 3, (-5.0, 20.0), 2, (175, 175, 175), (30, 30, 210)),
-    AreaSpec("car_park", 4, (0.0, 40.0), 4, (95, 95, 95), (180, 40, 170)),
-    AreaSpec("road", 5, (38.0, 38.0), 5, (80, 80, 80), (20, 150, 220)),
+    AreaSpec("corridor_b", 2, (-1.0, 3.4), 1, (150, 120, 110), (40, 160, 40)),
+    AreaSpec("passageway", 3, (-5.0, -8.0), 2, (175, 175, 175), (30, 30, 210)),
+    AreaSpec("car_park", 4, (20.0, -36.0), 4, (95, 95, 95), (180, 40, 170), sees=("road",)),
+    AreaSpec("road", 5, (54.0, -36.0), 5, (80, 80, 80), (20, 150, 220), sees=("car_park",)),
 )
 
 ROBOT_IDS: tuple[int, ...] = tuple(spec.robot for spec in AREA_SPECS)
@@ -60,6 +64,10 @@ def _check_specs() -> None:
     if len(set(groups)) != len(groups) or any(g == HIDDEN_GROUP or not 0 <= g < N_GEOM_GROUPS for g in groups):
         raise AssertionError(f"area geom groups must be distinct, in 0-{N_GEOM_GROUPS - 1} and not "
                              f"{HIDDEN_GROUP}, got {groups}")
+    for spec in AREA_SPECS:
+        unknown = [n for n in spec.sees if n not in _BY_NAME or n == spec.name]
+        if unknown:
+            raise AssertionError(f"{spec.name} sees {unknown}: not another area")
 
 
 _check_specs()
@@ -71,6 +79,12 @@ def area_by_name(name: str) -> AreaSpec:
         return _BY_NAME[name]
     except KeyError:
         raise KeyError(f"no area {name!r}: areas are {', '.join(_BY_NAME)}") from None
+
+
+def render_groups(name: str) -> tuple[int, ...]:
+    """The geom groups the camera in area ``name`` draws: its own, then those it sees into."""
+    spec = area_by_name(name)
+    return (spec.group, *(area_by_name(n).group for n in spec.sees))
 
 
 def area_of_robot(robot_id: int) -> AreaSpec:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sim.areas import ROBOT_IDS, area_of_robot
+from sim.areas import ROBOT_IDS, area_of_robot, render_groups
 from sim.config import PREPROCESSED_SHAPE, ConfigError, SimConfig
 from sim.gl import renderer_string, setup_gl
 from sim.patrol import PurePursuit, Route, max_schedule_speed, top_speed
@@ -154,12 +154,14 @@ class CampusSim:
         if self.render_ids:
             cam = config.camera
             self.renderer = mujoco.Renderer(self.model, cam.height, cam.width)
-            # One scene option per robot: its camera draws its own area's group only.
+            # One scene option per robot: its camera draws its own area's group and those of
+            # the neighbours it sees into (sim.areas.render_groups), the rest being hidden.
             self.scene_options = {}
             for rid in self.render_ids:
                 opt = mujoco.MjvOption()
                 opt.geomgroup[:] = 0
-                opt.geomgroup[area_of_robot(rid).group] = 1
+                for group in render_groups(area_of_robot(rid).name):
+                    opt.geomgroup[group] = 1
                 self.scene_options[rid] = opt
             self.renderer_name = renderer_string()
         self.tick = 0

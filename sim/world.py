@@ -7,7 +7,10 @@ attaching prefixes every name with the part's model name (``robot1/eye``,
 (its robot, origin on the campus, render group and map colours).
 
 Coordinates: every area is built in its own frame, x along its length from 0, y across
-it centred on 0, the floor's top at z = 0; the campus places each frame at an origin.
+it centred on 0, the floor's top at z = 0; the campus places each frame at an origin
+(translated, never rotated), so that the areas adjoin as one campus (:mod:`sim.campus`:
+the plan, the doors, openings and gate between neighbours, and the buildings, whose outer
+walls seen from outside are the campus's ``shells``).
 Only the invisible ground plane collides (with wheels and caster): walls and landmarks are
 visual, which keeps the physics cheap and a robot that strays is seen by the route checks
 rather than stopped by a wall.
@@ -21,15 +24,18 @@ import numpy as np
 from dm_control import mjcf
 
 from sim.areas import AREA_SPECS, HIDDEN_GROUP, area_by_name, area_of_robot
+from sim.campus import LAWN_CENTRE, OPENINGS, SHELL_AREA
 from sim.config import CameraConfig, SimConfig
 from sim.textures import texture_path
 
 VISUAL = dict(contype=0, conaffinity=0)   # seen, never touched
 # Each area's geoms (and its robot's) are in a geom group of their own (AreaSpec.group),
-# and a camera draws only its own area's group. The areas are walled off from one another
-# (buildings, walls, hedges, tree lines), so this is culling, not a change of what a camera
-# could see; on a software renderer the cost of a render is mostly per geom, so it saves
-# about 5x. HIDDEN_GROUP (sim.areas) holds the invisible collision plane.
+# and a camera draws its own area's group and those of the neighbours it sees into
+# (AreaSpec.sees: the car park and the road, over the hedge and the gate). The other areas
+# are hidden from it by walls and closed doors, so this is culling, not a change of what a
+# camera could see (tests/test_campus_plan.py renders every camera against all groups); on
+# a software renderer the cost of a render is mostly per geom, so it saves about 5x.
+# HIDDEN_GROUP (sim.areas) holds the invisible collision plane.
 
 
 def _texture(model: mjcf.RootElement, name: str, repeat=(1, 1), uniform=False, emission=0.0, rgba=None,
@@ -133,6 +139,7 @@ class Area:
     name = "area"
     length = 30.0
     width = 3.0
+    lawn = True  # grass to the horizon around it (an indoor area, closed all round, has none)
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -146,10 +153,27 @@ class Area:
         self.mjcf_model = mjcf.RootElement(model=self.name)
         self.route = self.make_route()
         self.build(self.mjcf_model.worldbody, rng)
-        # Grass to the horizon around every area (seen beyond the outdoor areas' edges).
-        lawn = _texture(self.mjcf_model, "grass", repeat=(0.25, 0.25), uniform=True, material="lawn")
-        _box(self.mjcf_model.worldbody, "lawn", (self.length / 2, 0, -0.03), (150, 150, 0.01), lawn)
+        if self.lawn:
+            # Grass to the horizon around every outdoor area (seen beyond its edges). Every
+            # area's lawn is the same box in the same place (LAWN_CENTRE), so lawns drawn
+            # together (the car park's and the road's) are one picture, never a z-fight.
+            lawn = _texture(self.mjcf_model, "grass", repeat=(0.25, 0.25), uniform=True, material="lawn")
+            cx, cy = self.local(LAWN_CENTRE)
+            _box(self.mjcf_model.worldbody, "lawn", (cx, cy, -0.03), (150, 150, 0.01), lawn)
         set_group(self.mjcf_model, area_by_name(self.name).group)
+
+    @classmethod
+    def local(cls, xy) -> np.ndarray:
+        """World (campus) point(s) ``xy`` in this area's own frame."""
+        return np.asarray(xy, dtype=np.float64) - np.asarray(area_by_name(cls.name).origin)
+
+    @classmethod
+    def opening_to(cls, other: str):
+        """The sim.campus Opening between this area and ``other``."""
+        for o in OPENINGS:
+            if {o.a, o.b} == {cls.name, other}:
+                return o
+        raise KeyError(f"no opening between {cls.name} and {other}")
 
     @property
     def bounds(self):
@@ -171,6 +195,7 @@ class Corridor(Area):
     """An office corridor: walls, ceiling with light panels, doors at intervals."""
 
     length, width, height = 30.0, 3.0, 2.7
+    lawn = False  # walls, ceiling and end walls close it all round
 
     @classmethod
     def make_route(cls):
@@ -179,6 +204,7 @@ class Corridor(Area):
     def shell(self, body, floor, wall, ceiling_rgba, light_emission):
         L, W, H = self.length, self.width, self.height
         self.floor(body, floor)
+        self.seal_ends(body)
         _box(body, "ceiling", (L / 2, 0, H + 0.05), (L / 2 + 0.2, W / 2 + 0.2, 0.05), rgba=ceiling_rgba)
         for side, y in (("left", W / 2 + 0.05), ("right", -W / 2 - 0.05)):
             _box(body, f"wall_{side}", (L / 2, y, H / 2), (L / 2 + 0.1, 0.05, H / 2), wall)
@@ -186,6 +212,16 @@ class Corridor(Area):
                                           emission=light_emission)
         for i, x in enumerate(np.arange(1.5, L, 3.0)):
             _box(body, f"light_{i}", (x, 0, H - 0.01), (0.6, 0.3, 0.01), panel)
+
+    def seal_ends(self, body):
+        """Backing walls behind both end walls, as wide as the side walls' outer faces, and a
+        slab under the floor: they close the pixel-wide cracks where an end wall meets a
+        side wall and the floor (the corridor is closed all round; nothing of the campus
+        outside shows through)."""
+        L, W, H = self.length, self.width, self.height
+        for name, x in (("seal_near", -0.15), ("seal_far", L + 0.15)):
+            _box(body, name, (x, 0, H / 2), (0.05, W / 2 + 0.1, H / 2 + 0.05), rgba=[0.3, 0.3, 0.3, 1])
+        _box(body, "seal_under", (L / 2, 0, -0.04), (L / 2 + 0.2, W / 2 + 0.1, 0.02), rgba=[0.3, 0.3, 0.3, 1])
 
     def door(self, body, name, x, side, material, width=1.0):
         y = (self.width / 2 - 0.02) * (1 if side == "left" else -1)
@@ -212,6 +248,8 @@ class CorridorA(Corridor):
             _box(body, f"board_{i}", (x, side * (W / 2 - 0.02), 1.4), (0.7, 0.02, 0.5), board)
         # Windows fill the far end; the near end is a dark double door.
         _box(body, "end_window", (L - 0.01, 0, 1.4), (0.02, W / 2 - 0.1, 1.1), window)
+        # The wall round the window (the building's east wall): the corridor is closed all round.
+        _box(body, "end_window_wall", (L + 0.05, 0, self.height / 2), (0.05, W / 2, self.height / 2 + 0.05), wall)
         _box(body, "end_wall", (-0.05, 0, self.height / 2), (0.05, W / 2, self.height / 2), rgba=[0.6, 0.6, 0.62, 1])
         _box(body, "end_door_l", (0.02, 0.55, 1.05), (0.02, 0.5, 1.05), door)
         _box(body, "end_door_r", (0.02, -0.55, 1.05), (0.02, 0.5, 1.05), door)
@@ -267,6 +305,10 @@ class Passageway(Area):
         facade = _texture(m, "facade", repeat=(0.1, 0.1), uniform=True)
         for side, y in (("left", W / 2 + 0.15), ("right", -W / 2 - 0.15)):
             _box(body, f"wall_{side}", (L / 2, y, 3.0), (L / 2 + 2, 0.15, 3.0), brick)
+        # The door in the north wall (building_1's), through to corridor_a (sim.campus).
+        (x0, _), (x1, _) = self.local(self.opening_to("corridor_a").segment)
+        _box(body, "door_building_1", ((x0 + x1) / 2, W / 2 - 0.03, 1.05), ((x1 - x0) / 2, 0.03, 1.05),
+             rgba=[0.22, 0.17, 0.12, 1])
         _box(body, "facade_far", (L + 4, 0, 5.0), (0.5, W / 2 + 3, 5.0), facade)
         _box(body, "facade_near", (-4, 0, 4.0), (0.5, W / 2 + 3, 4.0), facade)
         for i, x in enumerate((6.0, 18.0, 30.0)):
@@ -397,6 +439,48 @@ def patrol_route(robot_id: int) -> np.ndarray:
 # --------------------------------------------------------------------------- campus
 
 
+def _slab(body, name, x0, x1, y0, y1, z0, z1, material):
+    _box(body, name, ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2), ((x1 - x0) / 2, (y1 - y0) / 2, (z1 - z0) / 2),
+         material)
+
+
+def build_shells() -> mjcf.RootElement:
+    """The buildings' outer walls as the car park and road cameras see them (campus frame,
+    sim.campus.BUILDINGS): building_1's and building_2's brick, the passageway's end
+    buildings' facades behind (never in front of) the passageway's own facade walls, so
+    that nothing seen from two sides is drawn twice in one place."""
+    m = mjcf.RootElement(model="shells")
+    body = m.worldbody
+    brick = _texture(m, "brick", repeat=(0.5, 0.5), uniform=True)
+    facade = _texture(m, "facade", repeat=(0.1, 0.1), uniform=True)
+    # building_1 (the corridors): roof and the walls not shared with the passageway.
+    _slab(body, "building_1_roof", -1.4, 30.4, -3.7, 5.3, 5.9, 6.0, brick)
+    _slab(body, "building_1_north", -1.4, 30.4, 5.1, 5.3, 0.0, 5.9, brick)
+    _slab(body, "building_1_east", 30.2, 30.4, -3.7, 5.1, 0.0, 5.9, brick)
+    _slab(body, "building_1_west", -1.4, -1.2, -3.7, 5.1, 0.0, 5.9, brick)
+    # building_2: its north face is the passageway's south wall.
+    _slab(body, "building_2", -7.0, 37.0, -18.3, -12.3, 0.0, 6.0, brick)
+    # building_east: its west face north of y = -15 is the passageway's far facade.
+    _slab(body, "building_east", 39.5, 46.0, -15.0, -1.0, 0.0, 10.0, facade)
+    _slab(body, "building_east_wing", 38.5, 46.0, -18.3, -15.0, 0.0, 6.0, brick)  # low: hidden from the passageway
+    # The gate at the car park's end of the lane from the passageway: leaves and a brick
+    # lintel up to the walls' height, closed (else the car park would see down the lane
+    # into the passageway).
+    _slab(body, "lane_gate", 37.0, 38.5, -18.25, -18.15, 0.0, 2.4, None)
+    body.find("geom", "lane_gate").rgba = [0.18, 0.2, 0.22, 1]
+    _slab(body, "lane_gate_lintel", 37.0, 38.5, -18.3, -18.1, 2.4, 6.0, brick)
+    # The passageway's far facade itself, seen from the car park down the lane beside
+    # building_2: the same box and material as the passageway's own (facade_far), so that
+    # where both are drawn they are one picture.
+    _box(body, "passageway_facade_far", (38.5 + 0.5, -8.0, 5.0), (0.5, 7.0, 5.0), facade)
+    # building_west: its east face is the passageway's near facade (x -9.5 to -8.5).
+    _slab(body, "building_west", -16.0, -9.5, -15.1, -1.0, 0.0, 8.0, facade)
+    _slab(body, "building_west_south", -9.5, -8.5, -15.1, -15.0, 0.0, 8.0, facade)
+    set_group(m, area_by_name(SHELL_AREA).group)
+    return m
+
+
+
 class Campus:
     """The whole world: five areas, five robots on their routes, lights and sky.
 
@@ -445,6 +529,9 @@ class Campus:
             frame = m.attach(area.mjcf_model)
             frame.pos = [*spec.origin, 0.0]
             self.areas[spec.name] = area
+
+        # The buildings' outer walls, in the group of the cameras outside that see them.
+        m.attach(build_shells())
 
         self.robots = {}
         for spec in AREA_SPECS:
