@@ -41,7 +41,8 @@ import numpy as np
 
 from common import files
 from common.errors import InputError, OutputError, SchemaError
-from sim.areas import AREA_SPECS, area_of_robot, robots_text
+from sim.areas import AREA_SPECS, area_by_name, area_of_robot, robots_text
+from sim.campus import AREA_POLYGONS, BUILDINGS, OPENINGS, campus_block, inside
 from sim.config import PREPROCESSED_SHAPE, ConfigError, SimConfig
 from sim.schema import describe, is_int, require_int, require_keys, require_list, require_number, require_object, \
     require_str
@@ -53,7 +54,8 @@ THUMBS_PER_ROBOT = 6
 MAX_MANIFEST_BYTES = 1 << 20
 
 MANIFEST_KEYS = ("format", "format_version", "seed", "frames", "fps", "render_size", "frame_shape", "robots",
-                 "versions", "gl", "config")
+                 "versions", "gl", "config", "campus")
+CAMPUS_KEYS = ("areas", "adjacent", "openings", "buildings")
 ROBOT_ENTRY_KEYS = ("id", "area", "file", "sha256", "frames_sha256", "preview")
 # The files a dataset directory may hold: --force replaces a directory of these only.
 DATASET_FILE = re.compile(r"^(manifest\.json|contact_sheet\.png|map\.png|robot\d+\.(npz|mp4))$")
@@ -444,6 +446,7 @@ def make_manifest(config: SimConfig, directory: Path, result: dict) -> dict:
         "versions": versions(),
         "gl": {"backend": result["gl"], "renderer": result["renderer"]},
         "config": config.to_dict(),
+        "campus": campus_block(),
     }
 
 
@@ -456,6 +459,66 @@ def _safe_name(value, where: str, suffix: str) -> str:
             or (os.altsep and os.altsep in name) or name.startswith(".") or not name.endswith(suffix)):
         raise SchemaError(f"{where} must be a plain {suffix} file name inside the dataset directory, got {name!r}")
     return name
+
+
+def _points(value, where: str, minimum: int) -> list:
+    points = require_list(value, where)
+    if len(points) < minimum:
+        raise SchemaError(f"{where} must hold at least {minimum} [x, y] points, got {len(points)}")
+    for i, point in enumerate(points):
+        for k, v in enumerate(require_list(point, f"{where}[{i}]", length=2)):
+            require_number(v, f"{where}[{i}][{k}]")
+    return points
+
+
+def _area_name(value, where: str) -> str:
+    name = require_str(value, where)
+    try:
+        area_by_name(name)
+    except KeyError:
+        raise SchemaError(f"{where} {name!r} is not an area of the campus "
+                          f"(areas are {', '.join(s.name for s in AREA_SPECS)})") from None
+    return name
+
+
+def validate_campus(block) -> None:
+    """Check the manifest's ``campus`` block (world metres): every area's polygon, the
+    adjacent pairs, the openings where they meet and the buildings; then that it is this
+    program's campus (sim.campus), since only that one can regenerate the frames."""
+    c = require_object(block, "campus")
+    require_keys(c, "campus", CAMPUS_KEYS)
+    areas = require_object(c["areas"], "campus.areas")
+    for name, entry in areas.items():
+        _area_name(name, "campus.areas: key")
+        require_object(entry, f"campus.areas.{name}")
+        require_keys(entry, f"campus.areas.{name}", ("polygon",))
+        _points(entry["polygon"], f"campus.areas.{name}.polygon", 3)
+    for i, pair in enumerate(require_list(c["adjacent"], "campus.adjacent")):
+        a, b = (_area_name(v, f"campus.adjacent[{i}][{k}]") for k, v in
+                enumerate(require_list(pair, f"campus.adjacent[{i}]", length=2)))
+        if a == b:
+            raise SchemaError(f"campus.adjacent[{i}] pairs {a!r} with itself")
+    for i, entry in enumerate(require_list(c["openings"], "campus.openings")):
+        where = f"campus.openings[{i}]"
+        require_object(entry, where)
+        require_keys(entry, where, ("areas", "kind", "segment"))
+        for k, v in enumerate(require_list(entry["areas"], f"{where}.areas", length=2)):
+            _area_name(v, f"{where}.areas[{k}]")
+        if require_str(entry["kind"], f"{where}.kind") not in ("door", "opening", "gate"):
+            raise SchemaError(f"{where}.kind must be door, opening or gate, got {describe(entry['kind'])}")
+        _points(entry["segment"], f"{where}.segment", 2)
+        if len(entry["segment"]) != 2:
+            raise SchemaError(f"{where}.segment must hold 2 points, got {len(entry['segment'])}")
+    for i, entry in enumerate(require_list(c["buildings"], "campus.buildings")):
+        where = f"campus.buildings[{i}]"
+        require_object(entry, where)
+        require_keys(entry, where, ("name", "polygon", "height"))
+        require_str(entry["name"], f"{where}.name")
+        _points(entry["polygon"], f"{where}.polygon", 3)
+        require_number(entry["height"], f"{where}.height")
+    if c != campus_block():
+        raise DatasetError("its campus block describes another layout of the campus than this program's "
+                           "(it was recorded by another version, or edited)")
 
 
 def validate_manifest(manifest) -> SimConfig:
@@ -519,6 +582,7 @@ def validate_manifest(manifest) -> SimConfig:
             if not _SHA256.match(require_str(entry[key], f"{where}.{key}")):
                 raise SchemaError(f"{where}.{key} must be 64 lowercase hex digits, got {describe(entry[key])}")
 
+    validate_campus(m["campus"])
     config = SimConfig.from_dict(m["config"], "config")
     try:
         config.validate()
@@ -725,36 +789,65 @@ def write_sheet(path: Path, config: SimConfig, thumbs: dict) -> None:
 
 
 def write_map(path: Path, config: SimConfig, poses: dict) -> None:
-    """Top-down schematic of the campus: areas, each route and the driven trajectory."""
-    from sim.world import area_class
+    """The campus from above as a plan (sim.campus): buildings with their heights, each
+    area's ground, the doors, gates and openings where neighbours meet, each route and the
+    driven trajectory."""
+    from sim.world import patrol_route
 
     scale = 9  # px per metre
-    x0, y0, x1, y1 = -12.0, -6.0, 92.0, 56.0
+    pts = np.vstack([np.asarray(p) for p in [*AREA_POLYGONS.values(), *(b.polygon for b in BUILDINGS)]])
+    x0, y0 = pts.min(axis=0) - 4.0
+    x1, y1 = pts.max(axis=0) + (4.0, 8.0)
     w, h = int((x1 - x0) * scale), int((y1 - y0) * scale)
-    img = np.full((h, w, 3), (215, 235, 215), np.uint8)
+    img = np.full((h, w, 3), (190, 215, 190), np.uint8)  # grass
 
     def px(x, y):
-        return int((x - x0) * scale), int((y1 - y) * scale)
+        return int(round((x - x0) * scale)), int(round((y1 - y) * scale))
 
+    def poly(points):
+        return np.array([px(x, y) for x, y in points], np.int32)
+
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for b in BUILDINGS:
+        cv2.fillPoly(img, [poly(b.polygon)], (70, 60, 55))
+    for spec in AREA_SPECS:  # an area inside a building (the corridors) is drawn over it
+        cv2.fillPoly(img, [poly(AREA_POLYGONS[spec.name])], spec.shade_bgr)
+        cv2.polylines(img, [poly(AREA_POLYGONS[spec.name])], True, (40, 40, 40), 1, cv2.LINE_AA)
+    for b in BUILDINGS:
+        cv2.polylines(img, [poly(b.polygon)], True, (20, 20, 20), 2, cv2.LINE_AA)
     for spec in AREA_SPECS:
-        cls = area_class(spec.name)
-        ox, oy = spec.origin
-        cv2.rectangle(img, px(ox, oy + cls.width / 2), px(ox + cls.length, oy - cls.width / 2), spec.shade_bgr, -1)
-        cv2.rectangle(img, px(ox, oy + cls.width / 2), px(ox + cls.length, oy - cls.width / 2), (40, 40, 40), 1)
-        cv2.putText(img, spec.name, px(ox + 0.5, oy + cls.width / 2 + 0.6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0),
-                    1, cv2.LINE_AA)
+        (bx, by), (_, ty) = np.asarray(AREA_POLYGONS[spec.name]).min(axis=0), np.asarray(AREA_POLYGONS[spec.name]).max(axis=0)
+        cv2.putText(img, spec.name, px(bx + 0.6, (by + ty) / 2 - 0.6), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    for b in BUILDINGS:
+        corners = np.asarray(b.polygon)
+        (cx, cy), top = corners.mean(axis=0), corners[:, 1].max()
+        label = f"{b.name} {b.height:g} m"
+        (tw, _), _ = cv2.getTextSize(label, font, 0.38, 1)
+        holds_area = any(inside(poly_, [(cx, cy)])[0] for poly_ in AREA_POLYGONS.values())
+        if holds_area:  # the corridors' building: its name above it
+            x, y = px(cx, top + 0.6)
+            cv2.putText(img, label, (x - tw // 2, y), font, 0.38, (20, 20, 20), 1, cv2.LINE_AA)
+        elif tw < np.ptp(corners[:, 0]) * scale:
+            x, y = px(cx, cy)
+            cv2.putText(img, label, (x - tw // 2, y + 4), font, 0.38, (235, 235, 235), 1, cv2.LINE_AA)
+    kinds = {"door": (40, 110, 200), "gate": (30, 30, 220), "opening": (255, 255, 255)}
+    for o in OPENINGS:
+        a, b = o.segment
+        cv2.line(img, px(*a), px(*b), kinds[o.kind], 5, cv2.LINE_AA)
     for r in config.robots:
-        spec = area_of_robot(r)
-        colour = spec.colour_bgr
-        route = area_class(spec.name).make_route() + np.asarray(spec.origin)
-        pts = np.array([px(x, y) for x, y in np.vstack([route, route[:1]])], np.int32)
-        cv2.polylines(img, [pts], False, (255, 255, 255), 1, cv2.LINE_AA)
+        colour = area_of_robot(r).colour_bgr
+        route = patrol_route(r)
+        cv2.polylines(img, [poly(np.vstack([route, route[:1]]))], False, (255, 255, 255), 1, cv2.LINE_AA)
         traj = poses[r][:, :2]
-        tpts = np.array([px(x, y) for x, y in traj[::2]], np.int32)
-        cv2.polylines(img, [tpts], False, colour, 2, cv2.LINE_AA)
+        cv2.polylines(img, [poly(traj[::2])], False, colour, 2, cv2.LINE_AA)
         cv2.circle(img, px(*traj[0]), 5, colour, -1)
-        cv2.putText(img, f"robot {r}", (px(*traj[0])[0] + 6, px(*traj[0])[1] - 6),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
-    cv2.putText(img, "white: route   colour: driven trajectory   dot: start", (10, h - 10),
-                cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, f"robot {r}", (px(*traj[0])[0] + 6, px(*traj[0])[1] - 6), font, 0.45, colour, 1,
+                    cv2.LINE_AA)
+    cv2.putText(img, "white: route   colour: driven trajectory   dot: start   dark: buildings   "
+                "orange: door   red: gate   (10 m grid ticks on the edges)", (10, h - 10), font, 0.45, (0, 0, 0), 1,
+                cv2.LINE_AA)
+    for gx in range(int(np.ceil(x0 / 10)) * 10, int(x1), 10):
+        cv2.line(img, px(gx, y1), px(gx, y1 - 1.0), (0, 0, 0), 1)
+    for gy in range(int(np.ceil(y0 / 10)) * 10, int(y1), 10):
+        cv2.line(img, px(x0, gy), px(x0 + 1.0, gy), (0, 0, 0), 1)
     write_png(path, img)
