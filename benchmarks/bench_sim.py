@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_sim.py [--frames 2500] [--skip-dataset]
 
 Prints, for the 5-robot patrol: physics steps per second (bare mj_step and with the
-patrol controllers), camera frames per second at 320x240 and at 80x60 render size,
+patrol controllers), camera frames per second at 320x240 and at 80x60 render size, each
+camera's render time with its render groups against its own area's group alone,
 the real-time factor, and the wall time of recording a dataset on one process and on
 two (the baseline and the ratio, measured in the same run).
 """
@@ -55,6 +56,39 @@ def bench_cameras(width: int, height: int, ticks: int = 40) -> float:
     return fps
 
 
+def bench_render_sets(ticks: int = 40) -> dict:
+    """Per camera, render seconds per frame at 320x240 with its own area's group only (the
+    culling of the walled-off boxes before the campus was one place), with its render
+    groups (its own and the neighbours' it sees into) and with every area's group,
+    alternated frame by frame along the patrol so that all three see the same load."""
+    import mujoco
+
+    from sim.areas import area_by_name, area_of_robot, render_groups
+
+    sim = CampusSim(SimConfig(seed=0))
+    options = {}
+    for rid in sim.robot_ids:
+        name = area_of_robot(rid).name
+        every = [area_by_name(a).group for a in ("corridor_a", "corridor_b", "passageway", "car_park", "road")]
+        for kind, groups in (("own", [area_by_name(name).group]), ("set", render_groups(name)), ("all", every)):
+            opt = mujoco.MjvOption()
+            opt.geomgroup[:] = 0
+            for g in groups:
+                opt.geomgroup[g] = 1
+            options[rid, kind] = opt
+    spent = {key: 0.0 for key in options}
+    for _ in range(ticks):
+        for rid in sim.robot_ids:
+            for kind in ("own", "set", "all"):
+                start = time.perf_counter()
+                sim.renderer.update_scene(sim.data, camera=f"robot{rid}/eye", scene_option=options[rid, kind])
+                sim.renderer.render()
+                spent[rid, kind] += time.perf_counter() - start
+        sim.advance()
+    sim.close()
+    return {rid: tuple(spent[rid, kind] / ticks for kind in ("own", "set", "all")) for rid in sim.robot_ids}
+
+
 def bench_pipeline(ticks: int = 100) -> float:
     """Simulated seconds per wall second: physics, control, 5 cameras and preprocessing."""
     sim = CampusSim(SimConfig(seed=0))
@@ -87,6 +121,16 @@ def main() -> int:
     small = bench_cameras(80, 60)
     print(f"cameras: {big:.0f} frames/s at 320x240, {small:.0f} frames/s at 80x60 "
           f"(80x60 is {small / big:.2f}x faster), one process")
+    from sim.areas import area_of_robot
+
+    sets = bench_render_sets()
+    for rid, (own, full, every) in sets.items():
+        print(f"  robot {rid} ({area_of_robot(rid).name}): {own * 1e3:.2f} ms/frame drawing its own area only, "
+              f"{full * 1e3:.2f} ms with the neighbours it sees into ({full / own:.2f}x), "
+              f"{every * 1e3:.2f} ms drawing every area ({every / own:.2f}x)")
+    own, full, every = (sum(t[k] for t in sets.values()) for k in range(3))
+    print(f"cameras' render groups: {full / own:.2f}x the cost of drawing each camera's own area only, "
+          f"drawing every area {every / full:.2f}x the render groups' (5 cameras, 320x240, alternated frame by frame)")
     rtf = bench_pipeline()
     print(f"whole patrol (physics + 5 cameras at 320x240 + preprocessing), one process: real-time factor {rtf:.2f}x "
           f"({rtf * 10:.1f} ticks/s)")
