@@ -168,3 +168,34 @@ def test_the_shells_and_the_lane_gate_are_drawn_by_the_cameras_outside():
     assert len(shells) >= 8 and {g.group for g in shells} == {area_by_name(SHELL_AREA).group}
     assert {SHELL_AREA} | set(area_by_name(SHELL_AREA).sees) == {"car_park", "road"}
     assert area_by_name("road").sees == ("car_park",)
+
+
+def test_no_wall_of_another_area_or_building_stands_on_a_robots_floor():
+    """Walls are seen, never touched (only the ground plane collides), so a wall in a robot's
+    way would not stop it: no geom of another area or of the shells rises from the floor a
+    robot drives (its bounds, which the route checks hold its centre to)."""
+    import mujoco
+
+    from sim.config import SimConfig
+    from sim.world import Campus
+
+    campus = Campus(SimConfig(seed=0), np.random.default_rng(0))
+    model = campus.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    half = np.empty((model.ngeom, 3))
+    for g in range(model.ngeom):
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            half[g] = np.abs(data.geom_xmat[g].reshape(3, 3)) @ model.geom_size[g]
+        else:
+            half[g] = model.geom_rbound[g]
+    lo, hi = data.geom_xpos - half, data.geom_xpos + half
+    # In a robot's way: rising above the floor (floors, lawns and the ground lie at or below
+    # z = 0) and coming down below the top of its mast (ceilings and roofs do not).
+    in_the_way = (hi[:, 2] > 0.01) & (lo[:, 2] < 0.6)
+    for spec in AREA_SPECS:
+        x0, x1, y0, y1 = campus.bounds(spec.robot)
+        others = (model.geom_group != spec.group) & in_the_way & (model.geom_group != HIDDEN_GROUP)
+        hits = others & (lo[:, 0] < x1) & (hi[:, 0] > x0) & (lo[:, 1] < y1) & (hi[:, 1] > y0)
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in np.flatnonzero(hits)]
+        assert not names, (spec.name, names)
