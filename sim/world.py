@@ -439,16 +439,18 @@ def patrol_route(robot_id: int) -> np.ndarray:
 # --------------------------------------------------------------------------- campus
 
 
-def _slab(body, name, x0, x1, y0, y1, z0, z1, material):
+def _slab(body, name, x0, x1, y0, y1, z0, z1, material=None, rgba=None):
+    """A box from its extents (campus metres)."""
     _box(body, name, ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2), ((x1 - x0) / 2, (y1 - y0) / 2, (z1 - z0) / 2),
-         material)
+         material, rgba=rgba)
 
 
 def build_shells() -> mjcf.RootElement:
     """The buildings' outer walls as the car park and road cameras see them (campus frame,
     sim.campus.BUILDINGS): building_1's and building_2's brick, the passageway's end
-    buildings' facades behind (never in front of) the passageway's own facade walls, so
-    that nothing seen from two sides is drawn twice in one place."""
+    buildings' facades behind (never in front of) the passageway's own facade walls, or the
+    very same box as the passageway's far facade, so that no two different surfaces lie in
+    one place when several groups are drawn."""
     m = mjcf.RootElement(model="shells")
     body = m.worldbody
     brick = _texture(m, "brick", repeat=(0.5, 0.5), uniform=True)
@@ -466,13 +468,14 @@ def build_shells() -> mjcf.RootElement:
     # The gate at the car park's end of the lane from the passageway: leaves and a brick
     # lintel up to the walls' height, closed (else the car park would see down the lane
     # into the passageway).
-    _slab(body, "lane_gate", 37.0, 38.5, -18.25, -18.15, 0.0, 2.4, None)
-    body.find("geom", "lane_gate").rgba = [0.18, 0.2, 0.22, 1]
+    _slab(body, "lane_gate", 37.0, 38.5, -18.25, -18.15, 0.0, 2.4, rgba=[0.18, 0.2, 0.22, 1])
     _slab(body, "lane_gate_lintel", 37.0, 38.5, -18.3, -18.1, 2.4, 6.0, brick)
     # The passageway's far facade itself, seen from the car park down the lane beside
     # building_2: the same box and material as the passageway's own (facade_far), so that
     # where both are drawn they are one picture.
-    _box(body, "passageway_facade_far", (38.5 + 0.5, -8.0, 5.0), (0.5, 7.0, 5.0), facade)
+    ox, oy = area_by_name(Passageway.name).origin
+    _box(body, "passageway_facade_far", (ox + Passageway.length + 4, oy, 5.0), (0.5, Passageway.width / 2 + 3, 5.0),
+         facade)
     # building_west: its east face is the passageway's near facade (x -9.5 to -8.5).
     _slab(body, "building_west", -16.0, -9.5, -15.1, -1.0, 0.0, 8.0, facade)
     _slab(body, "building_west_south", -9.5, -8.5, -15.1, -15.0, 0.0, 8.0, facade)
