@@ -77,9 +77,11 @@ def bench_render_sets(ticks: int = 40) -> dict:
                 opt.geomgroup[g] = 1
             options[rid, kind] = opt
     spent = {key: 0.0 for key in options}
-    for _ in range(ticks):
+    kinds = ("own", "set", "all")
+    for tick in range(ticks):
         for rid in sim.robot_ids:
-            for kind in ("own", "set", "all"):
+            for i in range(3):  # the order rotates: the first render after a step is the slowest
+                kind = kinds[(tick + i) % 3]
                 start = time.perf_counter()
                 sim.renderer.update_scene(sim.data, camera=f"robot{rid}/eye", scene_option=options[rid, kind])
                 sim.renderer.render()
