@@ -815,9 +815,11 @@ def write_map(path: Path, config: SimConfig, poses: dict) -> None:
         cv2.polylines(img, [poly(AREA_POLYGONS[spec.name])], True, (40, 40, 40), 1, cv2.LINE_AA)
     for b in BUILDINGS:
         cv2.polylines(img, [poly(b.polygon)], True, (20, 20, 20), 2, cv2.LINE_AA)
-    for spec in AREA_SPECS:
-        (bx, by), (_, ty) = np.asarray(AREA_POLYGONS[spec.name]).min(axis=0), np.asarray(AREA_POLYGONS[spec.name]).max(axis=0)
-        cv2.putText(img, spec.name, px(bx + 0.6, (by + ty) / 2 - 0.6), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    for spec in AREA_SPECS:  # each area's name at its east end (the robots' labels are at their starts)
+        (_, by), (rx, ty) = np.asarray(AREA_POLYGONS[spec.name]).min(axis=0), np.asarray(AREA_POLYGONS[spec.name]).max(axis=0)
+        (tw, _), _ = cv2.getTextSize(spec.name, font, 0.5, 1)
+        x, y = px(rx - 0.6, (by + ty) / 2 - 0.6)
+        cv2.putText(img, spec.name, (x - tw, y), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     for b in BUILDINGS:
         corners = np.asarray(b.polygon)
         (cx, cy), top = corners.mean(axis=0), corners[:, 1].max()
@@ -830,6 +832,15 @@ def write_map(path: Path, config: SimConfig, poses: dict) -> None:
         elif tw < np.ptp(corners[:, 0]) * scale:
             x, y = px(cx, cy)
             cv2.putText(img, label, (x - tw // 2, y + 4), font, 0.38, (235, 235, 235), 1, cv2.LINE_AA)
+        elif tw < np.ptp(corners[:, 1]) * scale:  # a narrow building: its name upright
+            patch = np.zeros((14, tw + 2), np.uint8)
+            cv2.putText(patch, label, (1, 10), font, 0.38, 255, 1, cv2.LINE_AA)
+            patch = cv2.rotate(patch, cv2.ROTATE_90_COUNTERCLOCKWISE)
+            x, y = px(cx, cy)
+            y0_, x0_ = y - patch.shape[0] // 2, x - patch.shape[1] // 2
+            region = img[y0_:y0_ + patch.shape[0], x0_:x0_ + patch.shape[1]]
+            if region.shape[:2] == patch.shape:
+                region[patch > 128] = (235, 235, 235)
     kinds = {"door": (40, 110, 200), "gate": (30, 30, 220), "opening": (255, 255, 255)}
     for o in OPENINGS:
         a, b = o.segment
