@@ -34,7 +34,8 @@ VISUAL = dict(contype=0, conaffinity=0)   # seen, never touched
 # (AreaSpec.sees: the car park and the road, over the hedge and the gate). The other areas
 # are hidden from it by walls and closed doors, so this is culling, not a change of what a
 # camera could see (tests/test_campus_plan.py renders every camera against all groups); on
-# a software renderer the cost of a render is mostly per geom, so it saves about 5x.
+# a software renderer the cost of a render is mostly per geom, so it saves about 2x against
+# drawing every area (benchmarks/bench_sim.py).
 # HIDDEN_GROUP (sim.areas) holds the invisible collision plane.
 
 
