@@ -816,7 +816,8 @@ def write_map(path: Path, config: SimConfig, poses: dict) -> None:
     for b in BUILDINGS:
         cv2.polylines(img, [poly(b.polygon)], True, (20, 20, 20), 2, cv2.LINE_AA)
     for spec in AREA_SPECS:  # each area's name at its east end (the robots' labels are at their starts)
-        (_, by), (rx, ty) = np.asarray(AREA_POLYGONS[spec.name]).min(axis=0), np.asarray(AREA_POLYGONS[spec.name]).max(axis=0)
+        corners = np.asarray(AREA_POLYGONS[spec.name])
+        (_, by), (rx, ty) = corners.min(axis=0), corners.max(axis=0)
         (tw, _), _ = cv2.getTextSize(spec.name, font, 0.5, 1)
         x, y = px(rx - 0.6, (by + ty) / 2 - 0.6)
         cv2.putText(img, spec.name, (x - tw, y), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
