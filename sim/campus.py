@@ -9,13 +9,13 @@ lights every area from the same side as it always did)::
           |  corridor_b                 |            and corridor_a (south wing), joined by
      1.7  +--door x=4-------------------+            a door in their shared wall
           |  corridor_a                 |
-    -3.7  +---------door x=9------------+
-  bldg W  |  passageway  (brick walls 6 m; building_1 north, building_2 south)  | bldg E
-   -12.3  +--------------------------------------------------------- lane ----+
-          |  building_2                                                 |    |
-   -18.3  +------------------------------------------------------------+opening
-                        car park  (x 18 .. 51.4)              gate  road (x 51.4 .. 105.6)
-     -36                                                       ===  ====================
+    -3.7  +---------door x=9------------+--------------------------------+
+  bldg W  |  passageway  (brick walls 6 m; building_1 north, building_2 south) | bldg E
+   -12.3  +-----------------------------------------------------+ lane +
+          |  building_2                                          |      | E wing
+   -18.3  +------------------------------------------------------+-gate-+
+            car park (x 18 .. 51.4, y -48.5 .. -18.3)   hedge+gate | road (x 51.4 .. 105.6)
+     -36                                                           | ==================
 
 - ``corridor_a`` and ``corridor_b`` are the two wings of ``building_1``, side by side,
   joined by a door in their shared wall (corridor_a's door at x = 4 is corridor_b's
@@ -23,8 +23,8 @@ lights every area from the same side as it always did)::
 - The ``passageway`` runs between ``building_1`` (its north wall) and ``building_2``
   (its south wall); corridor_a's door at x = 9 opens through a vestibule onto a door in
   the passageway's north wall.
-- The passageway's far (east) end gives through a lane beside ``building_east`` onto the
-  ``car_park``, which lies south of building_2.
+- The passageway's far (east) end gives through a lane beside ``building_east``, closed by
+  a gate, onto the ``car_park``, which lies south of building_2.
 - The ``road`` leads into the car park through the gate (the gatehouse and barrier at the
   car park's hedge).
 
