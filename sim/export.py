@@ -14,7 +14,7 @@ nanoseconds from 0):
   ``robot<i> -> robot<i>/camera`` (the mount height, the optical axes: z forward, x right,
   y down; not for an imported dataset, whose mount is unknown);
 - ``/campus``: one ``foxglove.SceneUpdate`` at the first time: each area's outline (the
-  manifest's ``campus.areas[].polygon`` when the manifest has that block, else the area's
+  manifest's ``campus.areas.NAME.polygon`` when the manifest has that block, else the area's
   rectangular bounds from ``sim.areas`` and ``sim.world``), its route and its name. An
   imported dataset has no campus plan and no ``/campus``.
 
@@ -49,15 +49,11 @@ def area_outlines(manifest: dict) -> dict:
     from sim.world import area_class
 
     out = {}
-    campus = manifest.get("campus")
+    campus = manifest.get("campus")  # validated by open_dataset: {"areas": {NAME: {"polygon": ...}}, ...}
     polygons = {}
-    if isinstance(campus, dict) and isinstance(campus.get("areas"), list):
-        for a in campus["areas"]:
-            if isinstance(a, dict) and isinstance(a.get("name"), str) and isinstance(a.get("polygon"), list):
-                try:
-                    polygons[a["name"]] = np.asarray(a["polygon"], dtype=float).reshape(-1, 2)
-                except (TypeError, ValueError):
-                    pass
+    if isinstance(campus, dict):
+        polygons = {name: np.asarray(entry["polygon"], dtype=float).reshape(-1, 2)
+                    for name, entry in campus["areas"].items()}
     for spec in AREA_SPECS:
         cls = area_class(spec.name)
         ox, oy = spec.origin

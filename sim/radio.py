@@ -8,7 +8,10 @@ stream, so the same parked cars), compiles it once, and counts the geoms that a 
 segment between two points crosses, with ``mujoco.mj_ray`` cast again from just past
 each hit. Robots are ignored (their chassis, masts and wheels are no walls), and so is
 the hidden collision plane (its group is left out of the ray's groups). Whatever stands
-in the way counts once per geom: a wall, a door, a parked car, a tree, a hedge.
+in the way counts as one wall: a wall, a door, a parked car, a tree, a hedge. Geoms the
+segment crosses within ``WALL_MERGE`` metres of each other count as one wall: the campus
+builds many a physical wall from several boxes (a corridor wall and the next wing's, 0.2 m
+apart; a building's facade drawn once with each area that sees it; a door in its frame).
 
 Camera points come from recorded poses (x, y, yaw): the camera's offset on its chassis
 is read from the compiled model (``robot<i>/eye``), so the counter follows the robot
@@ -27,6 +30,7 @@ from sim.gl import setup_gl
 
 _STEP = 1e-3        # metres past a hit before casting again (walls are centimetres thick)
 _MAX_HITS = 256     # a guard: no segment on the campus crosses this many geoms
+WALL_MERGE = 0.5    # metres: surfaces closer than this along a segment are one wall
 
 
 class WallCounter:
@@ -75,25 +79,31 @@ class WallCounter:
         return np.array([x + c * offset[0] - s * offset[1], y + s * offset[0] + c * offset[1], z0 + offset[2]])
 
     def crossings(self, a, b) -> int:
-        """Distinct non-robot geoms that the segment from point ``a`` to point ``b`` crosses."""
+        """Walls that the segment from point ``a`` to point ``b`` crosses: the non-robot
+        geoms it enters, one entered within ``WALL_MERGE`` of the last surface crossed
+        counting as the same wall as that one."""
         a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
         vec = b - a
         length = float(np.linalg.norm(vec))
         if length == 0.0:
             return 0
         vec = vec / length
-        hit, travelled, start = set(), 0.0, a.copy()
+        walls, seen, last, travelled, start = 0, set(), -math.inf, 0.0, a.copy()
         for _ in range(_MAX_HITS):
             self.rays += 1
             d = self._mujoco.mj_ray(self.model, self.data, start, vec, self._groups, 1, -1, self._geomid)
             if d < 0 or travelled + d > length:
                 break
+            at = travelled + d  # a surface (entering or leaving a geom) at this distance from a
             gid = int(self._geomid[0])
             if not self._robot_geom[gid]:
-                hit.add(gid)
-            travelled += d + _STEP
+                if gid not in seen and at - last >= WALL_MERGE:  # entering a new geom, not touching the last
+                    walls += 1
+                seen.add(gid)
+                last = at
+            travelled = at + _STEP
             start = a + travelled * vec
-        return len(hit)
+        return walls
 
     def between(self, id_a: int, pose_a, id_b: int, pose_b) -> int:
         """Walls between two robots' cameras at their poses."""

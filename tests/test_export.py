@@ -66,6 +66,9 @@ def test_dataset_export_reads_back(tmp_path, small_dataset):
     scene = _decoder(summary, "/campus")(next(d for topic, _, _, d in msgs if topic == "/campus"))
     assert sorted(e.texts[0].text for e in scene.entities) == sorted(
         ["corridor_a", "corridor_b", "passageway", "car_park", "road"])
+    for e in scene.entities:  # each outline is the manifest's polygon of its area
+        polygon = small_dataset.manifest["campus"]["areas"][e.texts[0].text]["polygon"]
+        assert [(p.x, p.y) for p in e.lines[0].points] == [tuple(map(float, xy)) for xy in polygon]
 
 
 def test_dataset_export_with_previews_decodes_the_videos(tmp_path):

@@ -252,6 +252,18 @@ def test_walls_are_counted_between_cameras_and_robots_are_not_walls(small_datase
     assert a[2] == pytest.approx(0.5, abs=0.05)
 
 
+def test_one_physical_wall_built_of_several_boxes_counts_once(small_dataset):
+    # The two corridor wings share one wall, built as each wing's wall box and their
+    # backing walls, centimetres apart: a ray between the wings' centres crosses one wall.
+    from sim.campus import AREA_POLYGONS
+    from sim.radio import WallCounter
+
+    counter = WallCounter(small_dataset.config)
+    a, b = (np.mean(np.asarray(AREA_POLYGONS[n], dtype=float), axis=0) for n in ("corridor_a", "corridor_b"))
+    assert counter.crossings([*a, 0.5], [*b, 0.5]) == 1
+    assert counter.crossings([*a, 0.5], [a[0] + 1.0, a[1], 0.5]) == 0  # along the corridor: nothing
+
+
 def test_a_linked_run_with_walls_reruns_byte_for_byte_and_logs_every_fate(small_dataset, tmp_path):
     run, again = tmp_path / "run", tmp_path / "again"
     proc = run_cli("learn", small_dataset.path, "--team", "1,2,3,4", "--period", "5", "--rounds", "120", "--out", run, "--quiet",
