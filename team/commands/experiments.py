@@ -11,6 +11,7 @@ from sim.dataset import open_dataset
 from team.commands.learn import add_event_options, add_query_options, add_strategy_options, events_of, strategy_of
 from team.commands.options import add_quiet, int_list, positive
 from team.experiments.compare import CompareScale, compare_strategies
+from team.experiments.engine import ENGINES, make_engine
 from team.experiments.queries import QuerySet
 from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce
 from team.experiments.sweep import (check_dataset_fits, curves, grid_specs, prepare_out, run_specs, team_of,
@@ -36,9 +37,16 @@ def cmd_sweep(args) -> int:
     for spec in specs:
         spec.config().validate()  # every event names a robot of every team, within the run
     check_dataset_fits(ds, rounds, args.loop, args.teams)
+    engine = engine_of(args)
+    if engine is not None:
+        engine.start()  # an unreachable scheduler fails before --out is touched
     out = prepare_out(Path(args.out), "sweep")
     start = time.perf_counter()
-    results = run_specs(ds, out, specs, jobs=args.jobs, progress=not args.quiet, desc="sweep")
+    try:
+        results = run_specs(ds, out, specs, jobs=args.jobs, progress=not args.quiet, desc="sweep", engine=engine)
+    finally:
+        if engine is not None:
+            engine.close()
     robots_csv, teams_csv = write_tables(out, results, specs)
     print(f"{len(specs)} runs ({sum(len(s.team) for s in specs)} memories) in {time.perf_counter() - start:.1f} s: "
           f"{robots_csv}, {teams_csv}")
@@ -48,10 +56,20 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def engine_of(args):
+    """The engine of --engine/--scheduler: None (local processes) or an unconnected DaskEngine."""
+    return make_engine(args.engine, args.scheduler, jobs=args.jobs)
+
+
 def cmd_reproduce(args) -> int:
     start = time.perf_counter()
-    out = reproduce(Path(args.out), Scale(seeds=args.seeds, datasets=args.datasets), jobs=args.jobs,
-                    progress=not args.quiet)
+    engine = engine_of(args)
+    try:
+        out = reproduce(Path(args.out), Scale(seeds=args.seeds, datasets=args.datasets), jobs=args.jobs,
+                        progress=not args.quiet, engine=engine)
+    finally:
+        if engine is not None:
+            engine.close()
     timings = json.loads((out / "timings.json").read_text())
     print(f"reproduced in {time.perf_counter() - start:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in timings.items())})")
     print(f"report: {out / 'report.md'}; Figure 5: {out / 'figure5.png'}; fits: {out / 'fits.json'}")
@@ -63,7 +81,12 @@ def cmd_strategies(args) -> int:
     scale = CompareScale(strategies=tuple(args.strategies.split(",")) if args.strategies else CompareScale().strategies,
                          teams=tuple(args.teams), periods=tuple(args.periods), seeds=args.seeds,
                          datasets=args.datasets)
-    out = compare_strategies(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet)
+    engine = engine_of(args)
+    try:
+        out = compare_strategies(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet, engine=engine)
+    finally:
+        if engine is not None:
+            engine.close()
     print(f"strategies compared in {time.perf_counter() - start:.0f} s: {out / 'strategies_report.md'}, "
           f"{out / 'strategies.png'}, {out / 'strategies_cells.csv'}")
     return 0
@@ -81,8 +104,17 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def add_engine_options(p) -> None:
+    p.add_argument("--engine", choices=ENGINES, default="local",
+                   help="where the runs execute: local (this machine's processes, the default) or dask "
+                        "(a dask.distributed cluster)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="with --engine dask: the running scheduler to send the runs to (default: start a "
+                        "LocalCluster of --jobs processes)")
+
+
 def add_commands(sub) -> None:
-    jobs_help = f"worker processes (default {DEFAULT_JOBS}: all cores)"
+    jobs_help = f"worker processes (default {DEFAULT_JOBS}: all cores; with --engine dask, the LocalCluster's)"
     p = sub.add_parser("sweep", help="every team size x period x seed on a dataset (resumable)")
     p.add_argument("dataset")
     p.add_argument("--out", required=True)
@@ -98,6 +130,7 @@ def add_commands(sub) -> None:
     p.add_argument("--central", action="store_true",
                    help="also learn a central memory fed every keyframe sent (the paper's alternative)")
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
+    add_engine_options(p)
     add_quiet(p)
     p.set_defaults(func=cmd_sweep, paths=("dataset", "out", "queries"))
 
@@ -107,6 +140,7 @@ def add_commands(sub) -> None:
     p.add_argument("--datasets", type=positive("--datasets"), default=3,
                    help="training datasets recorded with different seeds, each with a query dataset (default 3)")
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
+    add_engine_options(p)
     add_quiet(p)
     p.set_defaults(func=cmd_reproduce, paths=("out",))
 
@@ -121,6 +155,7 @@ def add_commands(sub) -> None:
     p.add_argument("--datasets", type=positive("--datasets"), default=2,
                    help="training datasets, each with a held-out query dataset (default 2)")
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
+    add_engine_options(p)
     add_quiet(p)
     p.set_defaults(func=cmd_strategies, paths=("out",))
 

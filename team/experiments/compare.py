@@ -311,9 +311,12 @@ CELL_COLUMNS = ["strategy", "team_size", "period", "samples"] + [f"{k}_{x}" for 
                                                                  ("mean", "lo", "hi")]
 
 
-def compare_strategies(out: Path, scale: CompareScale, jobs: int = 2, progress: bool = True) -> Path:
+def compare_strategies(out: Path, scale: CompareScale, jobs: int = 2, progress: bool = True, engine=None) -> Path:
+    """``engine``: None for local processes, or a :class:`team.experiments.engine.DaskEngine`."""
     scale.validate()
     out = prepare_out(Path(out), "strategies")
+    if engine is not None:
+        engine.start()
     runs = plan(scale, out)
     timings = {"datasets": 0.0}
     training = {}
@@ -327,7 +330,7 @@ def compare_strategies(out: Path, scale: CompareScale, jobs: int = 2, progress: 
         start = time.perf_counter()
         for k, ds in training.items():
             specs = [s for s in runs[stage] if s.tags["dataset"] == k]
-            results.update(run_specs(ds, out, specs, jobs=jobs, progress=progress,
+            results.update(run_specs(ds, out, specs, jobs=jobs, progress=progress, engine=engine,
                                      desc=f"{stage} (dataset {k + 1} of {len(training)})"))
         timings[stage] = time.perf_counter() - start
     nb = compare_numbers(results, runs, scale)

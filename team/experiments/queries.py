@@ -39,7 +39,7 @@ class QuerySet:
     """Every ``stride``-th frame of each team robot's stream in a held-out dataset, as
     float32 vectors, with the pose, area and patrolling robot of each."""
 
-    def __init__(self, ds, team, stride: int = QUERY_STRIDE, training=None):
+    def __init__(self, ds, team, stride: int = QUERY_STRIDE, training=None, shown: str | None = None):
         if stride <= 0:
             raise QueryError(f"--query-stride must be positive, got {stride}")
         missing = [r for r in team if r not in ds.robots]
@@ -57,6 +57,7 @@ class QuerySet:
             poses.append(data["poses"][::stride])
             robots += [r] * len(frames[-1])
         self.dataset = ds
+        self.shown = str(ds.path) if shown is None else shown  # the path recorded (a copy's original)
         self.stride = stride
         self.frames = np.concatenate(frames).reshape(-1, FRAME_DIM).astype(np.float32) / np.float32(255.0)
         # The same values in float64, the precision memories match in, converted once per
@@ -69,7 +70,7 @@ class QuerySet:
         self.truth = np.asarray([source_name(r) for r in robots])  # the source that recognises each query
 
     def record(self) -> dict:
-        return {"dataset": str(self.dataset.path), "manifest_sha256": self.dataset.identity,
+        return {"dataset": self.shown, "manifest_sha256": self.dataset.identity,
                 "frames": int(len(self.frames)), "stride": self.stride, "areas": list(self.areas)}
 
 

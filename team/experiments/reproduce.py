@@ -159,10 +159,15 @@ def plan(scale: Scale, out: Path = Path(".")) -> dict:
             "deaths": deaths, "joins": joins, "one_pass": one_pass}
 
 
-def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, name: str = "reproduce") -> Path:
+def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, name: str = "reproduce",
+              engine=None) -> Path:
+    """``engine``: None for local processes, or a :class:`team.experiments.engine.DaskEngine`
+    (connected here, before any work, so that an unreachable scheduler fails at once)."""
     scale.validate()
     plan(scale)  # every argument is checked before any work
     out = prepare_out(Path(out), name)
+    if engine is not None:
+        engine.start()
     runs = plan(scale, out)
     timings = {"dataset": 0.0, "more training datasets": 0.0, "query datasets": 0.0, "one-pass datasets": 0.0}
     training, one_pass = {}, {}
@@ -183,7 +188,7 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
         for k, dset in datasets.items():
             desc = stage if len(datasets) == 1 else f"{stage} (dataset {k + 1} of {len(datasets)})"
             done.update(run_specs(dset, out, [s for s in specs if s.tags.get("dataset", 0) == k], jobs=jobs,
-                                  progress=progress, desc=desc))
+                                  progress=progress, desc=desc, engine=engine))
         return done
 
     stages = [("grid", runs["grid"], training), ("fine sweep", runs["fine"], training),

@@ -112,8 +112,10 @@ def team_of(size: int) -> tuple:
     return tuple(range(1, size + 1))
 
 
-def dataset_record(ds, loop: bool) -> dict:
-    return {"path": str(ds.path), "seed": ds.manifest["seed"], "frames": ds.frames, "loop": loop,
+def dataset_record(ds, loop: bool, path: str | None = None) -> dict:
+    """The dataset a run replayed; ``path`` is where the sweep's caller has it (a dask worker
+    may read a copy elsewhere, :mod:`team.experiments.engine`)."""
+    return {"path": str(ds.path) if path is None else path, "seed": ds.manifest["seed"], "frames": ds.frames, "loop": loop,
             "manifest_sha256": ds.identity}
 
 
@@ -184,24 +186,29 @@ def _dataset(path: str):
 _QUERIES = {}  # per worker process: each query set is read once
 
 
-def _queries(spec: RunSpec, ds):
+def _queries(spec: RunSpec, ds, where: dict):
     if spec.queries is None:
         return None
-    qds = _dataset(spec.queries)
+    qds = _dataset(where.get(spec.queries, spec.queries))
     key = (str(qds.path), qds.identity, tuple(spec.team), spec.query_stride, ds.identity)
     if key not in _QUERIES:
         _QUERIES.clear()  # one query set at a time: they are large
-        _QUERIES[key] = QuerySet(qds, spec.team, spec.query_stride, training=ds)
+        _QUERIES[key] = QuerySet(qds, spec.team, spec.query_stride, training=ds,
+                                 shown=spec.queries if spec.queries in where else None)
     return _QUERIES[key]
 
 
-def execute(dataset_path: str, spec: RunSpec, run_dir: str) -> dict:
-    """Run one spec (in a worker process); returns its result."""
-    ds = _dataset(dataset_path)
+def execute(dataset_path: str, spec: RunSpec, run_dir: str, where: dict | None = None) -> dict:
+    """Run one spec (in a worker process); returns its result. ``where`` maps a dataset's
+    path (the training one, the query one) to where this process reads it, when it reads a
+    copy (a dask worker without shared storage); the result records the given paths."""
+    where = where or {}
+    ds = _dataset(where.get(dataset_path, dataset_path))
     source = DatasetSource(ds, spec.team, spec.rounds, loop=spec.loop)
+    record = dataset_record(ds, spec.loop, path=dataset_path if dataset_path in where else None)
     return run_team(spec.config(), source, Path(run_dir), options=spec.options(), progress=False, owned=True,
-                    extra={"spec": spec.to_dict(), "dataset": dataset_record(ds, spec.loop)},
-                    queries=_queries(spec, ds), query_every=spec.query_every)
+                    extra={"spec": spec.to_dict(), "dataset": record},
+                    queries=_queries(spec, ds, where), query_every=spec.query_every)
 
 
 # ------------------------------------------------------------------ the runner
@@ -246,8 +253,12 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: str = "runs") -> dict:
-    """Run every spec not already complete under ``out/runs``; results by spec name."""
+def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: str = "runs",
+              engine=None) -> dict:
+    """Run every spec not already complete under ``out/runs``; results by spec name.
+
+    ``engine`` None runs them on ``jobs`` local processes; a
+    :class:`team.experiments.engine.DaskEngine` sends them to its dask cluster."""
     out = Path(out)
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
@@ -264,17 +275,24 @@ def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: 
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="run", disable=not progress,
                dynamic_ncols=True, leave=False)
     try:
-        if jobs <= 1:
+        if engine is not None and todo:
+            todo.sort(key=_cost)
+            engine.run(ds, out, todo, results, bar)
+        elif jobs <= 1:
             for spec in todo:
                 results[spec.name] = execute(str(ds.path), spec, str(out / "runs" / spec.name))
                 bar.update(1)
         elif todo:
-            # Longest runs first, so the last worker is not left with a long tail.
-            todo.sort(key=lambda s: -s.rounds * len(s.team) * (1 + (len(s.team) - 1) / s.period))
+            todo.sort(key=_cost)
             _run_pool(ds, out, todo, jobs, results, bar)
     finally:
         bar.close()
     return results
+
+
+def _cost(spec: RunSpec) -> float:
+    """Sort key: longest runs first, so the last worker is not left with a long tail."""
+    return -spec.rounds * len(spec.team) * (1 + (len(spec.team) - 1) / spec.period)
 
 
 def _run_pool(ds, out: Path, todo, jobs: int, results: dict, bar) -> None:

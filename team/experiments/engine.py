@@ -1,0 +1,258 @@
+"""Where a sweep's runs execute: this machine's process pool (``local``), or a
+dask.distributed cluster (``dask``).
+
+- ``--engine dask`` without ``--scheduler`` starts a ``LocalCluster`` (``--jobs`` worker
+  processes on 127.0.0.1, one thread each, no dashboard); with ``--scheduler
+  tcp://HOST:PORT`` it connects to a running scheduler (one started by hand, by
+  dask-jobqueue on Slurm/PBS, by dask-kubernetes...). A scheduler that does not answer
+  within dask's ``distributed.comm.timeouts.connect`` is one line naming it.
+- Each run is one task, :func:`remote_run`, which calls the local engine's own
+  :func:`team.experiments.sweep.execute` into a scratch directory on the worker and
+  returns the result and every file of the run directory as bytes. The client writes
+  the run directory (staged and renamed into place, as the local engine does): results
+  never depend on where they ran, a worker that dies leaves nothing in ``--out`` (dask
+  gives its runs to another worker), and a partial run directory is always the client's
+  own, so resuming works as it does locally.
+- The datasets (the training one, and the query one of runs with queries) reach a
+  worker by path first: a worker that sees the client's path with the same manifest
+  checksum (shared storage) reads it there, checking every robot file's sha256 against
+  the manifest before use. When one does not (another machine, another copy), the task
+  says so, and from then on the client scatters the dataset's files to every worker
+  once (``client.scatter(broadcast=True)``; a worker that joins later fetches it from a
+  peer once); each worker writes its copy into its local directory once, checks the
+  same checksums, and reads it from there.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import tempfile
+import threading
+import uuid
+from pathlib import Path
+
+from common.errors import InputError
+from common.files import StagedDirectory, write_bytes
+from sim.dataset import MANIFEST, DatasetError, open_dataset
+from team.experiments.sweep import _dataset, execute
+
+ENGINES = ("local", "dask")
+WORKER_WAIT = 300.0  # seconds a scheduler may take to get its first worker
+
+
+class EngineError(InputError):
+    """An engine that cannot be used (options, an unreachable scheduler): the message says how to fix it."""
+
+
+class DatasetNotShared(Exception):
+    """Raised on a worker that cannot see a dataset at the client's path (or sees another one there)."""
+
+
+def make_engine(name: str = "local", scheduler: str | None = None, jobs: int = 2, ship: str = "auto"):
+    """The engine of ``--engine NAME [--scheduler ADDRESS]``: None for the local process
+    pool, else a :class:`DaskEngine` (not yet connected). Bad options raise EngineError."""
+    if name not in ENGINES:
+        raise EngineError(f"unknown --engine {name!r}: give --engine local (this machine's processes) or "
+                          f"--engine dask")
+    if scheduler is not None and name != "dask":
+        raise EngineError(f"--scheduler {scheduler} is for the dask engine: add --engine dask, or drop --scheduler")
+    if name == "local":
+        return None
+    return DaskEngine(scheduler, jobs, ship=ship)
+
+
+class DaskEngine:
+    """Runs a sweep's specs on a dask.distributed cluster; see the module's docstring.
+
+    ``ship`` is ``"auto"`` (by path when the workers see it, else scattered) or
+    ``"scatter"`` (always scattered)."""
+
+    def __init__(self, scheduler: str | None = None, jobs: int = 2, ship: str = "auto"):
+        if ship not in ("auto", "scatter"):
+            raise ValueError(f"ship must be auto or scatter, got {ship!r}")
+        self.scheduler = scheduler
+        self.jobs = jobs
+        self.ship = ship
+        self.client = None
+        self.cluster = None
+        self._blobs = {}  # manifest sha256 -> the future of the dataset's files, once scattered
+
+    # -------------------------------------------------------------- connection
+
+    def start(self) -> "DaskEngine":
+        """Connect (or start the LocalCluster); a no-op when connected."""
+        if self.client is not None:
+            return self
+        import dask
+        from distributed import Client, LocalCluster
+
+        if self.scheduler is None:
+            self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
+                                        host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
+            return self
+        timeout = dask.config.get("distributed.comm.timeouts.connect")
+        try:
+            self.client = Client(self.scheduler, timeout=timeout)
+        except ValueError as exc:
+            raise EngineError(f"--scheduler {self.scheduler} is not a scheduler address ({exc}): "
+                              f"give it as tcp://HOST:PORT") from None
+        except (OSError, TimeoutError):
+            raise EngineError(f"no dask scheduler answers at {self.scheduler} within {timeout}: start one "
+                              f"('dask scheduler') and give its address to --scheduler, or drop --scheduler "
+                              f"for a LocalCluster") from None
+        try:
+            self.client.wait_for_workers(1, timeout=WORKER_WAIT)
+        except TimeoutError:
+            raise EngineError(f"the dask scheduler at {self.scheduler} has had no worker for {WORKER_WAIT:.0f} s: "
+                              f"start some ('dask worker {self.scheduler}')") from None
+        return self
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        if self.cluster is not None:
+            self.cluster.close()
+            self.cluster = None
+        self._blobs.clear()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    # -------------------------------------------------------------- runs
+
+    def run(self, ds, out: Path, todo, results: dict, bar) -> None:
+        """Run ``todo`` (specs) on the cluster; each result goes into ``results`` and its
+        directory under ``out/runs`` as it arrives."""
+        from distributed import as_completed
+
+        self.start()
+        client = self.client
+        datasets = {str(ds.path): ds}
+        for spec in todo:
+            if spec.queries is not None and spec.queries not in datasets:
+                datasets[spec.queries] = open_dataset(spec.queries)
+        shas = {path: d.identity for path, d in datasets.items()}
+        if self.ship == "scatter":
+            for path in datasets:
+                self._scatter(datasets[path], shas[path])
+        pending = {}
+
+        def submit(spec):
+            sources = {}
+            for path in [str(ds.path)] + ([spec.queries] if spec.queries is not None else []):
+                sources[path] = (os.path.abspath(path), shas[path], self._blobs.get(shas[path]))
+            fut = client.submit(remote_run, str(ds.path), spec, sources, key=f"robot-team-{spec.name}-{uuid.uuid4().hex}",
+                                pure=False)
+            pending[fut] = spec
+            return fut
+
+        done_stream = as_completed([submit(spec) for spec in todo])
+        try:
+            for fut in done_stream:
+                spec = pending.pop(fut)
+                if fut.status == "error" and isinstance(fut.exception(), DatasetNotShared):
+                    for path in datasets:  # a worker does not see the datasets: ship them from now on
+                        self._scatter(datasets[path], shas[path])
+                    done_stream.add(submit(spec))
+                    continue
+                result, files = fut.result()  # a run's own error is raised here, with its traceback
+                write_run(out / "runs" / spec.name, files)
+                results[spec.name] = result
+                bar.update(1)
+        except BaseException:
+            client.cancel(list(pending))  # no queued run starts; nothing half-written is in --out
+            raise
+
+    def _scatter(self, ds, sha: str) -> None:
+        if sha not in self._blobs:
+            [self._blobs[sha]] = self.client.scatter([dataset_files(ds)], broadcast=True, hash=False)
+
+
+def dataset_files(ds) -> dict:
+    """What a worker needs of a dataset: its manifest and robot files, by name, as bytes."""
+    names = [MANIFEST] + [entry["file"] for entry in ds.manifest["robots"]]
+    return {name: (ds.path / name).read_bytes() for name in names}
+
+
+def write_run(run_dir: Path, files: dict) -> None:
+    """A run directory from its files (relative path -> bytes), staged and renamed into
+    place; an earlier run there goes only once the new one is complete."""
+    with StagedDirectory(run_dir, replace=True) as tmp:
+        for rel, data in files.items():
+            path = tmp / rel
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_bytes(path, data)
+
+
+# ------------------------------------------------------------------ on a worker
+
+_LOCK = threading.Lock()
+SHIPPED = {}  # per worker process: manifest sha256 -> times a scattered copy was written here (once)
+
+
+def _scratch() -> Path:
+    try:
+        from distributed import get_worker
+
+        return Path(get_worker().local_directory)
+    except (ImportError, ValueError):
+        return Path(tempfile.gettempdir())
+
+
+def _checked(path: str, sha: str):
+    """The dataset at ``path``, its manifest checksum ``sha`` and every robot file's sha256 checked."""
+    ds = _dataset(path)
+    if ds.identity != sha:
+        raise DatasetNotShared(f"the dataset at {path} is another one (manifest checksum {ds.identity[:12]}, "
+                               f"expected {sha[:12]})")
+    for robot in ds.robots:
+        ds.load(robot)  # checks the file's sha256 against the manifest; kept for the next runs
+    return ds
+
+
+def _local_copy(sha: str, blob: dict) -> str:
+    """This worker's copy of a scattered dataset, written once."""
+    with _LOCK:
+        dest = _scratch() / "robot-team-datasets" / sha
+        if not (dest / MANIFEST).is_file():
+            with StagedDirectory(dest, replace=True) as tmp:
+                for name, data in blob.items():
+                    write_bytes(tmp / name, data)
+            SHIPPED[sha] = SHIPPED.get(sha, 0) + 1
+        return str(dest)
+
+
+def remote_run(dataset_path: str, spec, sources: dict):
+    """One run on a worker: (result, {relative path: bytes} of its run directory).
+
+    ``sources`` maps each dataset path the run needs to (the path as an absolute one,
+    its manifest sha256, its scattered files or None)."""
+    where = {}
+    for path, (absolute, sha, blob) in sources.items():
+        if blob is None:
+            if not (Path(absolute) / MANIFEST).is_file():
+                raise DatasetNotShared(f"no dataset at {absolute} on this worker")
+            _checked(absolute, sha)
+            where[path] = absolute
+        else:
+            where[path] = _local_copy(sha, blob)
+            try:
+                _checked(where[path], sha)
+            except DatasetNotShared as exc:  # the scattered bytes are not the client's dataset
+                raise DatasetError(f"the copy of {path} on this worker does not match its checksum ({exc})") from None
+    tmp = Path(tempfile.mkdtemp(prefix="robot-team-run-", dir=_scratch()))
+    try:
+        run_dir = tmp / spec.name
+        result = execute(dataset_path, spec, str(run_dir), where=where)
+        files = {str(p.relative_to(run_dir)): p.read_bytes() for p in sorted(run_dir.rglob("*")) if p.is_file()}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return result, files
