@@ -25,6 +25,7 @@ dask.distributed cluster (``dask``).
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import os
 import shutil
@@ -86,6 +87,7 @@ class DaskEngine:
         if self.client is not None:
             return self
         import dask
+        from dask.utils import parse_timedelta
         from distributed import Client, LocalCluster
 
         if self.scheduler is None:
@@ -93,16 +95,24 @@ class DaskEngine:
                                         host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
             return self
-        timeout = dask.config.get("distributed.comm.timeouts.connect")
+        timeout = dask.config.get("distributed.comm.timeouts.connect", default="30s")
+        seconds = parse_timedelta(timeout)
         try:
-            self.client = Client(self.scheduler, timeout=timeout)
+            kind = asyncio.run(asyncio.wait_for(_identity(self.scheduler, seconds), seconds))
         except ValueError as exc:
             raise EngineError(f"--scheduler {self.scheduler} is not a scheduler address ({exc}): "
                               f"give it as tcp://HOST:PORT") from None
-        except (OSError, TimeoutError):
-            raise EngineError(f"no dask scheduler answers at {self.scheduler} within {timeout}: start one "
+        except (OSError, TimeoutError, asyncio.TimeoutError):
+            raise EngineError(f"no dask scheduler answers at {self.scheduler} within {seconds:g} s: start one "
                               f"('dask scheduler') and give its address to --scheduler, or drop --scheduler "
-                              f"for a LocalCluster") from None
+                              f"for a LocalCluster (the wait is dask's distributed.comm.timeouts.connect)") from None
+        if kind != "Scheduler":
+            raise EngineError(f"{self.scheduler} answers as a dask {kind}, not a scheduler: give --scheduler the "
+                              f"scheduler's address") from None
+        try:
+            self.client = Client(self.scheduler, timeout=timeout)
+        except (OSError, TimeoutError):
+            raise EngineError(f"the dask scheduler at {self.scheduler} stopped answering: start it again") from None
         try:
             self.client.wait_for_workers(1, timeout=WORKER_WAIT)
         except TimeoutError:
@@ -176,6 +186,20 @@ class DaskEngine:
             [self._blobs[sha]] = self.client.scatter([dataset_files(ds)], broadcast=True, hash=False)
 
 
+async def _identity(address: str, timeout: float) -> str:
+    """What answers at ``address`` ("Scheduler", "Worker", ...): dask's own identity call,
+    whose handshake the caller bounds in time (a silent port would keep Client waiting)."""
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        reply = await comm.read()
+    finally:
+        comm.abort()
+    return reply.get("type", "?") if isinstance(reply, dict) else "?"
+
+
 def dataset_files(ds) -> dict:
     """What a worker needs of a dataset: its manifest and robot files, by name, as bytes."""
     names = [MANIFEST] + [entry["file"] for entry in ds.manifest["robots"]]
@@ -196,6 +220,11 @@ def write_run(run_dir: Path, files: dict) -> None:
 
 _LOCK = threading.Lock()
 SHIPPED = {}  # per worker process: manifest sha256 -> times a scattered copy was written here (once)
+
+
+def shipped_counts() -> dict:
+    """For ``client.run``: how many scattered copies this worker wrote, by manifest sha256."""
+    return dict(SHIPPED)
 
 
 def _scratch() -> Path:

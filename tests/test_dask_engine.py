@@ -1,0 +1,206 @@
+"""``--engine dask``: a real dask scheduler and two real ``dask worker`` processes on
+loopback (started here, bounded in time, ended by pid), results byte for byte those of
+the local engine, resuming, a scattered dataset, a worker killed mid-sweep, bad input.
+
+The worker kill is the module's last test: it leaves one worker."""
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT, popen_cli, run_cli
+from team.experiments.sweep import grid_specs, run_specs, write_tables
+
+GRID = ["--teams", "2,3", "--periods", "5,15,25", "--seeds", 3, "--rounds", 200]  # 18 runs
+RUNS = 18
+DEADLINE = 120  # seconds any wait of this module may take at most
+
+
+def _env():
+    return {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1", "MUJOCO_GL": "egl"}
+
+
+def _until(condition, what, deadline=DEADLINE):
+    end = time.time() + deadline
+    while not condition():
+        if time.time() > end:
+            raise AssertionError(f"gave up waiting for {what}")
+        time.sleep(0.05)
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A dask scheduler and two dask workers (one thread each, no nanny: a worker is its process)."""
+    from distributed import Client
+
+    tmp = tmp_path_factory.mktemp("dask")
+    procs = {}
+    client = None
+    try:
+        sched_file = tmp / "scheduler.json"
+        procs["scheduler"] = subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--no-dashboard", "--scheduler-file", str(sched_file), "--idle-timeout", "600"],
+            env=_env(), cwd=tmp, stdout=subprocess.DEVNULL, stderr=open(tmp / "scheduler.log", "w"))
+        _until(lambda: sched_file.exists() and sched_file.stat().st_size > 0, "the scheduler file")
+        address = json.loads(sched_file.read_text())["address"]
+        for name in ("w0", "w1"):
+            procs[name] = subprocess.Popen(
+                [sys.executable, "-m", "distributed.cli.dask_worker", address, "--host", "127.0.0.1", "--nthreads",
+                 "1", "--no-nanny", "--no-dashboard", "--name", name, "--death-timeout", "60",
+                 "--local-directory", str(tmp / name)],
+                env=_env(), cwd=tmp, stdout=subprocess.DEVNULL, stderr=open(tmp / f"{name}.log", "w"))
+        client = Client(address, timeout=DEADLINE)
+        client.wait_for_workers(2, timeout=DEADLINE)
+        yield {"address": address, "client": client, "procs": procs}
+    finally:
+        if client is not None:
+            client.close()
+        for p in procs.values():
+            p.kill()
+        for p in procs.values():
+            p.wait(timeout=30)
+
+
+@pytest.fixture(scope="module")
+def local_sweep(small_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("local") / "sweep"
+    res = run_cli("sweep", small_dataset.path, "--out", out, *GRID, "--jobs", 2, "--quiet", env=_env())
+    assert res.returncode == 0, res.stderr
+    return out
+
+
+def _same_tables(a: Path, b: Path):
+    for name in ("results.csv", "teams.csv"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def test_dask_sweep_is_byte_identical_to_the_local_one_and_resumes(small_dataset, local_sweep, cluster, tmp_path):
+    out = tmp_path / "dask"
+    res = run_cli("sweep", small_dataset.path, "--out", out, *GRID, "--engine", "dask", "--scheduler",
+                  cluster["address"], env=_env())
+    assert res.returncode == 0, res.stderr
+    assert "sweep:" in res.stderr and f"/{RUNS} [" in res.stderr  # the progress bar, as the local engine's
+    _same_tables(out, local_sweep)
+    with open(out / "results.csv") as f:
+        assert len(list(csv.DictReader(f))) == 3 * 3 * (2 + 3)
+    for run in sorted((local_sweep / "runs").iterdir()):  # every file of every run, not only the tables
+        files = sorted(p.relative_to(run) for p in run.rglob("*") if p.is_file())
+        assert files == sorted(p.relative_to(out / "runs" / run.name) for p in (out / "runs" / run.name).rglob("*")
+                               if p.is_file())
+        for rel in files:
+            assert (run / rel).read_bytes() == (out / "runs" / run.name / rel).read_bytes(), f"{run.name}/{rel}"
+    # Resuming, now on a LocalCluster: a missing run and a damaged one are redone, a stale
+    # partial is removed, the rest is kept as it was.
+    runs = out / "runs"
+    mtimes = {p.name: (p / "result.json").stat().st_mtime_ns for p in runs.iterdir()}
+    gone, damaged = sorted(mtimes)[:2]
+    for p in (runs / gone).iterdir():
+        p.unlink()
+    (runs / gone).rmdir()
+    (runs / damaged / "result.json").write_text('{"format": "robot-team-result", "form')
+    stale = runs / f".{gone}.partial-{2 ** 22 + 12345}-abc"  # a pid above Linux's maximum: no such process
+    stale.mkdir()
+    res = run_cli("sweep", small_dataset.path, "--out", out, *GRID, "--engine", "dask", "--jobs", 2, "--quiet",
+                  env=_env())
+    assert res.returncode == 0, res.stderr
+    assert not stale.exists()
+    after = {p.name: (p / "result.json").stat().st_mtime_ns for p in runs.iterdir()}
+    assert set(after) == set(mtimes)
+    assert sorted(n for n in mtimes if after[n] != mtimes[n]) == sorted([gone, damaged])
+    _same_tables(out, local_sweep)
+
+
+def test_a_scattered_dataset_is_written_once_per_worker_and_checked(small_dataset, local_sweep, cluster, tmp_path):
+    from team.experiments.engine import DaskEngine, shipped_counts
+
+    specs = grid_specs((2, 3), (5, 15, 25), 3, 200, prefix="sweep")
+    engine = DaskEngine(cluster["address"], ship="scatter")
+    try:
+        results = run_specs(small_dataset, tmp_path, specs, progress=False, engine=engine)
+    finally:
+        engine.close()
+    write_tables(tmp_path, results, specs)
+    _same_tables(tmp_path, local_sweep)
+    record = json.loads((tmp_path / "runs" / specs[0].name / "result.json").read_text())["dataset"]
+    assert record["path"] == str(small_dataset.path)  # the client's path, though read from a copy
+    counts = cluster["client"].run(shipped_counts)
+    assert set(counts) == {w for w in cluster["client"].scheduler_info()["workers"]}
+    # 18 runs, at most one copy per worker, each where the worker keeps its files.
+    assert all(c in ({}, {small_dataset.identity: 1}) for c in counts.values()), counts
+    assert sum(len(c) for c in counts.values()) >= 1
+
+
+def _main(argv, capsys):
+    """The command line in this process (each case costs no interpreter start): status, stderr lines."""
+    from team import cli
+
+    try:
+        status = cli.main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse's own errors
+        status = exc.code
+    return status, capsys.readouterr().err.strip().splitlines()
+
+
+def test_bad_engine_options_get_one_line(small_dataset, tmp_path, capsys):
+    import dask
+    import distributed  # noqa: F401  (its configuration, before it is set here)
+
+    silent = socket.socket()  # listens, never answers: a scheduler that does not answer
+    silent.bind(("127.0.0.1", 0))
+    silent.listen(8)
+    address = f"tcp://127.0.0.1:{silent.getsockname()[1]}"
+    try:
+        with dask.config.set({"distributed.comm.timeouts.connect": "2s"}):
+            status, lines = _main(["sweep", small_dataset.path, "--out", tmp_path / "s", *GRID, "--engine", "dask",
+                                   "--scheduler", address], capsys)
+    finally:
+        silent.close()
+    assert status == 2 and len(lines) == 1 and f"no dask scheduler answers at {address} within 2 s" in lines[0], lines
+    assert not (tmp_path / "s").exists()
+    for cmd, args, words in [
+        ("sweep", ["--engine", "ray"], "invalid choice: 'ray'"),
+        ("sweep", ["--scheduler", "tcp://127.0.0.1:8786"], "--scheduler tcp://127.0.0.1:8786 is for the dask engine"),
+        ("reproduce", ["--scheduler", "tcp://127.0.0.1:8786"], "add --engine dask"),
+        ("strategies", ["--engine", "local", "--scheduler", "tcp://127.0.0.1:8786"], "add --engine dask"),
+        ("sweep", ["--engine", "dask", "--scheduler", "nowhere"], "--scheduler nowhere is not a scheduler address"),
+    ]:
+        pre = [small_dataset.path, *GRID] if cmd == "sweep" else []
+        status, lines = _main([cmd, *pre, "--out", tmp_path / "t", *args, "--quiet"], capsys)
+        assert status == 2 and len(lines) == 1 and words in lines[0], (args, lines)
+        assert not (tmp_path / "t").exists()
+
+
+def test_a_worker_killed_mid_sweep_has_its_runs_redone_elsewhere(small_dataset, local_sweep, cluster, tmp_path):
+    client, procs = cluster["client"], cluster["procs"]
+    victim = next(a for a, w in client.scheduler_info()["workers"].items() if w["name"] == "w1")
+    out = tmp_path / "killed"
+    proc = popen_cli("sweep", small_dataset.path, "--out", out, *GRID, "--engine", "dask", "--scheduler",
+                     cluster["address"], "--quiet", env=_env())
+    try:
+        # The first run directory is written, and the victim holds runs: 17 runs are left.
+        _until(lambda: proc.poll() is not None or (any((out / "runs").glob("*/result.json"))
+                                                   and client.processing().get(victim)), "a run on w1")
+        assert proc.poll() is None, proc.communicate()
+        done_before = len(list((out / "runs").glob("*/result.json")))
+        procs["w1"].send_signal(signal.SIGKILL)
+        procs["w1"].wait(timeout=30)
+        stdout, stderr = proc.communicate(timeout=DEADLINE)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+    assert done_before < RUNS
+    assert proc.returncode == 0, stderr.decode()
+    _until(lambda: victim not in client.scheduler_info()["workers"], "the scheduler to drop w1")
+    assert len(list((out / "runs").glob("*/result.json"))) == RUNS
+    assert not [p for p in (out / "runs").iterdir() if p.name.startswith(".")]
+    _same_tables(out, local_sweep)
