@@ -92,7 +92,7 @@ class DaskEngine:
 
         if self.scheduler is None:
             self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                        host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+                                        host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL)
             self.client = Client(self.cluster)
             return self
         timeout = dask.config.get("distributed.comm.timeouts.connect", default="30s")
