@@ -48,14 +48,14 @@ def cluster(tmp_path_factory):
         sched_file = tmp / "scheduler.json"
         procs["scheduler"] = subprocess.Popen(
             [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
-             "--no-dashboard", "--scheduler-file", str(sched_file), "--idle-timeout", "600"],
+             "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file), "--idle-timeout", "600"],
             env=_env(), cwd=tmp, stdout=subprocess.DEVNULL, stderr=open(tmp / "scheduler.log", "w"))
         _until(lambda: sched_file.exists() and sched_file.stat().st_size > 0, "the scheduler file")
         address = json.loads(sched_file.read_text())["address"]
         for name in ("w0", "w1"):
             procs[name] = subprocess.Popen(
                 [sys.executable, "-m", "distributed.cli.dask_worker", address, "--host", "127.0.0.1", "--nthreads",
-                 "1", "--no-nanny", "--no-dashboard", "--name", name, "--death-timeout", "60",
+                 "1", "--no-nanny", "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--name", name, "--death-timeout", "60",
                  "--local-directory", str(tmp / name)],
                 env=_env(), cwd=tmp, stdout=subprocess.DEVNULL, stderr=open(tmp / f"{name}.log", "w"))
         client = Client(address, timeout=DEADLINE)
@@ -137,6 +137,48 @@ def test_a_scattered_dataset_is_written_once_per_worker_and_checked(small_datase
     # 18 runs, at most one copy per worker, each where the worker keeps its files.
     assert all(c in ({}, {small_dataset.identity: 1}) for c in counts.values()), counts
     assert sum(len(c) for c in counts.values()) >= 1
+
+
+def _can_unshare() -> bool:
+    try:
+        return subprocess.run(["unshare", "-m", "--propagation", "private", "true"], capture_output=True,
+                              timeout=30).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+@pytest.mark.skipif(not _can_unshare(), reason="needs unshare -m (root) to hide the dataset from one worker")
+def test_a_worker_that_does_not_see_the_dataset_gets_it_scattered(small_dataset, local_sweep, cluster, tmp_path):
+    """A third worker in its own mount namespace, with an empty tmpfs over the dataset's
+    directory: it cannot see the dataset, so the client scatters it, and the tables are
+    still the local engine's."""
+    from team.experiments.engine import DaskEngine, shipped_counts
+
+    client = cluster["client"]
+    hidden = str(small_dataset.path.resolve())
+    worker = subprocess.Popen(
+        ["unshare", "-m", "--propagation", "private", "sh", "-c",
+         f'mount -t tmpfs none "$0" && exec "$1" -m distributed.cli.dask_worker "$2" --host 127.0.0.1 '
+         f'--nthreads 1 --no-nanny --no-dashboard --dashboard-address 127.0.0.1:0 --name w2 --death-timeout 60 --local-directory "$3"',
+         hidden, sys.executable, cluster["address"], str(tmp_path / "w2")],
+        env=_env(), stdout=subprocess.DEVNULL, stderr=open(tmp_path / "w2.log", "w"))
+    try:
+        client.wait_for_workers(3, timeout=DEADLINE)
+        w2 = next(a for a, w in client.scheduler_info()["workers"].items() if w["name"] == "w2")
+        specs = grid_specs((2, 3), (5, 15, 25), 3, 200, prefix="sweep")
+        engine = DaskEngine(cluster["address"])
+        try:
+            results = run_specs(small_dataset, tmp_path / "out", specs, progress=False, engine=engine)
+            assert set(engine._blobs) == {small_dataset.identity}  # w2 said it cannot see it: scattered
+        finally:
+            engine.close()
+        write_tables(tmp_path / "out", results, specs)
+        _same_tables(tmp_path / "out", local_sweep)
+        assert client.run(shipped_counts, workers=[w2])[w2] == {small_dataset.identity: 1}
+    finally:
+        worker.kill()
+        worker.wait(timeout=30)
+    _until(lambda: len(client.scheduler_info()["workers"]) == 2, "the scheduler to drop w2")
 
 
 def _main(argv, capsys):

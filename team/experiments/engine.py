@@ -92,7 +92,9 @@ class DaskEngine:
 
         if self.scheduler is None:
             self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                        host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL)
+                                        host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
+                                        # its HTTP server (health, metrics) on a free loopback port
+                                        scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
             self.client = Client(self.cluster)
             return self
         timeout = dask.config.get("distributed.comm.timeouts.connect", default="30s")
