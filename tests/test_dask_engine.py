@@ -48,15 +48,16 @@ def cluster(tmp_path_factory):
         sched_file = tmp / "scheduler.json"
         procs["scheduler"] = subprocess.Popen(
             [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
-             "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file), "--idle-timeout", "600"],
+             "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file),
+             "--idle-timeout", "600"],
             env=_env(), cwd=tmp, stdout=subprocess.DEVNULL, stderr=open(tmp / "scheduler.log", "w"))
         _until(lambda: sched_file.exists() and sched_file.stat().st_size > 0, "the scheduler file")
         address = json.loads(sched_file.read_text())["address"]
         for name in ("w0", "w1"):
             procs[name] = subprocess.Popen(
                 [sys.executable, "-m", "distributed.cli.dask_worker", address, "--host", "127.0.0.1", "--nthreads",
-                 "1", "--no-nanny", "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--name", name, "--death-timeout", "60",
-                 "--local-directory", str(tmp / name)],
+                 "1", "--no-nanny", "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--name", name,
+                 "--death-timeout", "60", "--local-directory", str(tmp / name)],
                 env=_env(), cwd=tmp, stdout=subprocess.DEVNULL, stderr=open(tmp / f"{name}.log", "w"))
         client = Client(address, timeout=DEADLINE)
         client.wait_for_workers(2, timeout=DEADLINE)
@@ -158,8 +159,9 @@ def test_a_worker_that_does_not_see_the_dataset_gets_it_scattered(small_dataset,
     hidden = str(small_dataset.path.resolve())
     worker = subprocess.Popen(
         ["unshare", "-m", "--propagation", "private", "sh", "-c",
-         f'mount -t tmpfs none "$0" && exec "$1" -m distributed.cli.dask_worker "$2" --host 127.0.0.1 '
-         f'--nthreads 1 --no-nanny --no-dashboard --dashboard-address 127.0.0.1:0 --name w2 --death-timeout 60 --local-directory "$3"',
+         'mount -t tmpfs none "$0" && exec "$1" -m distributed.cli.dask_worker "$2" --host 127.0.0.1 --nthreads 1 '
+         '--no-nanny --no-dashboard --dashboard-address 127.0.0.1:0 --name w2 --death-timeout 60 '
+         '--local-directory "$3"',
          hidden, sys.executable, cluster["address"], str(tmp_path / "w2")],
         env=_env(), stdout=subprocess.DEVNULL, stderr=open(tmp_path / "w2.log", "w"))
     try:

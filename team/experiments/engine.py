@@ -161,8 +161,8 @@ class DaskEngine:
             sources = {}
             for path in [str(ds.path)] + ([spec.queries] if spec.queries is not None else []):
                 sources[path] = (os.path.abspath(path), shas[path], self._blobs.get(shas[path]))
-            fut = client.submit(remote_run, str(ds.path), spec, sources, key=f"robot-team-{spec.name}-{uuid.uuid4().hex}",
-                                pure=False)
+            fut = client.submit(remote_run, str(ds.path), spec, sources, pure=False,
+                                key=f"robot-team-{spec.name}-{uuid.uuid4().hex}")
             pending[fut] = spec
             return fut
 

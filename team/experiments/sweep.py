@@ -2,7 +2,8 @@
 
 - A :class:`RunSpec` is one run of an experiment; its directory is ``runs/<name>``.
 - :func:`run_specs` runs every spec that is not already complete, on a pool of
-  worker processes. A run counts as complete only when its ``result.json`` and memory
+  worker processes (or, given an engine, on a dask cluster: :mod:`team.experiments.engine`).
+  A run counts as complete only when its ``result.json`` and memory
   files load and its recorded spec matches the new one in every setting that changes
   its result (the dataset's identity, by its manifest's checksum rather than its path,
   team, period, seed, rounds, loop, frame skip, GNG parameters, blind, sharing strategy,
@@ -115,7 +116,8 @@ def team_of(size: int) -> tuple:
 def dataset_record(ds, loop: bool, path: str | None = None) -> dict:
     """The dataset a run replayed; ``path`` is where the sweep's caller has it (a dask worker
     may read a copy elsewhere, :mod:`team.experiments.engine`)."""
-    return {"path": str(ds.path) if path is None else path, "seed": ds.manifest["seed"], "frames": ds.frames, "loop": loop,
+    return {"path": str(ds.path) if path is None else path, "seed": ds.manifest["seed"], "frames": ds.frames,
+            "loop": loop,
             "manifest_sha256": ds.identity}
 
 
