@@ -38,11 +38,11 @@ def cmd_sweep(args) -> int:
         spec.config().validate()  # every event names a robot of every team, within the run
     check_dataset_fits(ds, rounds, args.loop, args.teams)
     engine = engine_of(args)
-    if engine is not None:
-        engine.start()  # an unreachable scheduler fails before --out is touched
-    out = prepare_out(Path(args.out), "sweep")
-    start = time.perf_counter()
     try:
+        if engine is not None:
+            engine.start()  # an unreachable scheduler fails before --out is touched
+        out = prepare_out(Path(args.out), "sweep")
+        start = time.perf_counter()
         results = run_specs(ds, out, specs, jobs=args.jobs, progress=not args.quiet, desc="sweep", engine=engine)
     finally:
         if engine is not None:
