@@ -79,6 +79,7 @@ class DaskEngine:
         self.client = None
         self.cluster = None
         self._blobs = {}  # manifest sha256 -> the future of the dataset's files, once scattered
+        self._log_level = None
 
     # -------------------------------------------------------------- connection
 
@@ -90,6 +91,12 @@ class DaskEngine:
         from dask.utils import parse_timedelta
         from distributed import Client, LocalCluster
 
+        # The client's own dask logs: not its INFO lines (a dataset recording configures the
+        # root logger, and they would reach it); with a LocalCluster the whole cluster is
+        # ours, and what goes wrong in it comes back as an exception.
+        log = logging.getLogger("distributed")
+        self._log_level = log.level
+        log.setLevel(logging.CRITICAL if self.scheduler is None else logging.ERROR)
         if self.scheduler is None:
             self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                         host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
@@ -130,6 +137,9 @@ class DaskEngine:
             self.cluster.close()
             self.cluster = None
         self._blobs.clear()
+        if self._log_level is not None:
+            logging.getLogger("distributed").setLevel(self._log_level)
+            self._log_level = None
 
     def __enter__(self):
         return self
