@@ -79,6 +79,11 @@ def local_sweep(small_dataset, tmp_path_factory):
     return out
 
 
+def _run_of(key: str) -> str:
+    """The run of a task key (robot-team-<run>-<uuid>, :mod:`team.experiments.engine`)."""
+    return key.removeprefix("robot-team-").rsplit("-", 1)[0]
+
+
 def _same_tables(a: Path, b: Path):
     for name in ("results.csv", "teams.csv"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
@@ -238,16 +243,21 @@ def test_a_worker_killed_mid_sweep_has_its_runs_redone_elsewhere(small_dataset, 
         _until(lambda: proc.poll() is not None or (any((out / "runs").glob("*/result.json"))
                                                    and client.processing().get(victim)), "a run on w1")
         assert proc.poll() is None, proc.communicate()
-        done_before = len(list((out / "runs").glob("*/result.json")))
+        held = {_run_of(key) for key in client.processing()[victim]}
         procs["w1"].send_signal(signal.SIGKILL)
         procs["w1"].wait(timeout=30)
+        done_before = {p.parent.name for p in (out / "runs").glob("*/result.json")}
         stdout, stderr = proc.communicate(timeout=DEADLINE)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=30)
-    assert done_before < RUNS
+    lost = held - done_before  # the runs w1 held and had not delivered: they died with it
+    assert lost and len(done_before) < RUNS, (held, done_before)
     assert proc.returncode == 0, stderr.decode()
+    for name in lost:  # redone on w0, identical
+        assert (out / "runs" / name / "result.json").read_bytes() == \
+            (local_sweep / "runs" / name / "result.json").read_bytes()
     _until(lambda: victim not in client.scheduler_info()["workers"], "the scheduler to drop w1")
     assert len(list((out / "runs").glob("*/result.json"))) == RUNS
     assert not [p for p in (out / "runs").iterdir() if p.name.startswith(".")]
