@@ -117,8 +117,7 @@ def dataset_record(ds, loop: bool, path: str | None = None) -> dict:
     """The dataset a run replayed; ``path`` is where the sweep's caller has it (a dask worker
     may read a copy elsewhere, :mod:`team.experiments.engine`)."""
     return {"path": str(ds.path) if path is None else path, "seed": ds.manifest["seed"], "frames": ds.frames,
-            "loop": loop,
-            "manifest_sha256": ds.identity}
+            "loop": loop, "manifest_sha256": ds.identity}
 
 
 def _identity(spec: RunSpec, dataset_sha: str, query_sha: str | None = None) -> dict:
@@ -192,11 +191,11 @@ def _queries(spec: RunSpec, ds, where: dict):
     if spec.queries is None:
         return None
     qds = _dataset(where.get(spec.queries, spec.queries))
-    key = (str(qds.path), qds.identity, tuple(spec.team), spec.query_stride, ds.identity)
+    shown = spec.queries if spec.queries in where else None  # the path a copy records
+    key = (str(qds.path), shown, qds.identity, tuple(spec.team), spec.query_stride, ds.identity)
     if key not in _QUERIES:
         _QUERIES.clear()  # one query set at a time: they are large
-        _QUERIES[key] = QuerySet(qds, spec.team, spec.query_stride, training=ds,
-                                 shown=spec.queries if spec.queries in where else None)
+        _QUERIES[key] = QuerySet(qds, spec.team, spec.query_stride, training=ds, shown=shown)
     return _QUERIES[key]
 
 
