@@ -125,24 +125,36 @@ def test_dask_sweep_is_byte_identical_to_the_local_one_and_resumes(small_dataset
     _same_tables(out, local_sweep)
 
 
-def test_a_scattered_dataset_is_written_once_per_worker_and_checked(small_dataset, local_sweep, cluster, tmp_path):
+def test_scattered_datasets_are_written_once_per_worker_and_record_the_clients_paths(
+        small_dataset, query_dataset, local_sweep, cluster, tmp_path):
+    """With held-out queries, so that two datasets travel: the training one and the query one."""
     from team.experiments.engine import DaskEngine, shipped_counts
 
-    specs = grid_specs((2, 3), (5, 15, 25), 3, 200, prefix="sweep")
+    specs = grid_specs((2, 3), (5, 15, 25), 3, 200, prefix="sweep", queries=str(query_dataset.path))
     engine = DaskEngine(cluster["address"], ship="scatter")
     try:
-        results = run_specs(small_dataset, tmp_path, specs, progress=False, engine=engine)
+        results = run_specs(small_dataset, tmp_path / "out", specs, progress=False, engine=engine)
     finally:
         engine.close()
-    write_tables(tmp_path, results, specs)
-    _same_tables(tmp_path, local_sweep)
-    record = json.loads((tmp_path / "runs" / specs[0].name / "result.json").read_text())["dataset"]
-    assert record["path"] == str(small_dataset.path)  # the client's path, though read from a copy
+    write_tables(tmp_path / "out", results, specs)
+    _same_tables(tmp_path / "out", local_sweep)  # measuring recognition changes nothing learned
+    # One of these runs on the local engine: its result.json, queries and all, byte for byte.
+    name = "sweep_n3_p5_s0"
+    res = run_cli("sweep", small_dataset.path, "--out", tmp_path / "ref", "--teams", 3, "--periods", 5, "--seeds", 1,
+                  "--rounds", 200, "--queries", query_dataset.path, "--jobs", 1, "--quiet", env=_env())
+    assert res.returncode == 0, res.stderr
+    mine = (tmp_path / "out" / "runs" / name / "result.json").read_bytes()
+    assert mine == (tmp_path / "ref" / "runs" / name / "result.json").read_bytes()
+    result = json.loads(mine)
+    # The client's paths, though the worker read copies.
+    assert result["dataset"]["path"] == str(small_dataset.path)
+    assert result["queries"]["dataset"] == str(query_dataset.path)
     counts = cluster["client"].run(shipped_counts)
-    assert set(counts) == {w for w in cluster["client"].scheduler_info()["workers"]}
-    # 18 runs, at most one copy per worker, each where the worker keeps its files.
-    assert all(c in ({}, {small_dataset.identity: 1}) for c in counts.values()), counts
-    assert sum(len(c) for c in counts.values()) >= 1
+    assert set(counts) == set(cluster["client"].scheduler_info()["workers"])
+    # 18 runs, at most one copy of each dataset per worker.
+    both = {small_dataset.identity: 1, query_dataset.identity: 1}
+    assert all(c in ({}, both) for c in counts.values()), counts
+    assert any(counts.values())
 
 
 def _can_unshare() -> bool:
@@ -181,11 +193,11 @@ def test_a_worker_that_does_not_see_the_dataset_gets_it_scattered(small_dataset,
             engine.close()
         write_tables(tmp_path / "out", results, specs)
         _same_tables(tmp_path / "out", local_sweep)
-        # Each worker that ran a run with the scattered files wrote its copy once (which
-        # workers ran those is the scheduler's choice; w2 ran none by path).
+        # Each worker that ran a run with the scattered files wrote its copy once, never
+        # twice (which workers ran those is the scheduler's choice; w2 ran none by path).
         counts = client.run(shipped_counts)
-        assert w2 in counts and all(c in ({}, {small_dataset.identity: 1}) for c in counts.values()), counts
-        assert sum(len(c) for c in counts.values()) >= 1
+        assert w2 in counts and all(set(c.values()) <= {1} for c in counts.values()), counts
+        assert any(small_dataset.identity in c for c in counts.values()), counts
     finally:
         worker.kill()
         worker.wait(timeout=30)
