@@ -56,6 +56,26 @@ def atomic_file(path, mode: str = "wb"):
         raise
 
 
+class StagedFile:
+    """For a writer that wants a path rather than a file (foxglove-sdk's MCAP writer): it
+    writes ``tmp``, beside ``path``; ``commit()`` renames it into place, ``abort()``
+    removes it, and ``path`` is never half-written."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+
+    def commit(self) -> Path:
+        os.replace(self.tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        try:
+            os.unlink(self.tmp)
+        except FileNotFoundError:
+            pass
+
+
 def write_bytes(path, data: bytes) -> Path:
     with atomic_file(path, "wb") as f:
         f.write(data)

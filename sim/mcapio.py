@@ -19,6 +19,7 @@ import math
 import os
 from pathlib import Path
 
+from common import files
 from common.errors import InputError, OutputError
 
 NS = 1_000_000_000
@@ -77,7 +78,8 @@ class McapOut:
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
         self.path = Path(path)
-        self.tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self._staged = files.StagedFile(self.path)
+        self.tmp = self._staged.tmp
         self.context = foxglove.Context()
         options = MCAPWriteOptions(compression=MCAPCompression.Zstd, compression_threads=0)
         try:
@@ -109,18 +111,14 @@ class McapOut:
 
     def commit(self) -> Path:
         self.writer.close()
-        os.replace(self.tmp, self.path)
-        return self.path
+        return self._staged.commit()
 
     def abort(self) -> None:
         try:
             self.writer.close()
         except Exception:  # noqa: BLE001 - cleaning up after the real error, which propagates
             pass
-        try:
-            os.unlink(self.tmp)
-        except FileNotFoundError:
-            pass
+        self._staged.abort()
 
     def __enter__(self):
         return self

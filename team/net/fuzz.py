@@ -26,8 +26,11 @@ import time
 
 import numpy as np
 
+from common.frames import FRAME_SHAPE
+from memory import NOISE_SOURCE
 from team.net import wire
 from team.net.robot import run_id_of, zenoh_config
+from team.team import source_name
 
 FRAME = 60 * 80
 
@@ -70,7 +73,7 @@ def bad_messages(run_id: bytes, as_id: int, other_id: int, sources: tuple, key: 
         out.append(("negative provenance", as_id, kf(provenance=neg), signed_reason("provenance")))
         out.append(("forged sender id", as_id, kf(sender=other_id), signed_reason("sender")))
         out.append(("unknown robot", 99, kf(sender=99), signed_reason("sender")))
-        out.append(("wrong shape", as_id, kf(shape=(80, 60)), signed_reason("shape")))
+        out.append(("wrong shape", as_id, kf(shape=FRAME_SHAPE[::-1]), signed_reason("shape")))
         out.append(("without the team key", as_id, wire.encode(wire.keyframe(
             run_id, as_id, 0, 10 ** 9, 5, sources, prov, image.tobytes(), 0), secrets.token_bytes(32)), "auth"))
     out.append(("10 MB payload", as_id, b"\0" * (10 * 1024 * 1024), "size"))
@@ -90,7 +93,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     import zenoh
     team = tuple(int(t) for t in args.team.split(","))
-    sources = tuple(f"robot{r}" for r in team) + ("noise",)
+    sources = tuple(source_name(r) for r in team) + (NOISE_SOURCE,)
     other = next(r for r in team if r != args.as_id)
     key = wire.read_key_file(args.key_file) if args.key_file else secrets.token_bytes(32)
     seen = queue.SimpleQueue()
