@@ -33,45 +33,54 @@ def popen_cli(*args, **kwargs):
                             preexec_fn=_ctrl_c_as_a_terminal_gives_it, **kwargs)
 
 
+def _shared_dataset(tmp_path_factory, name: str, config, previews: bool = True):
+    """A dataset recorded once per test session, whatever the number of pytest-xdist
+    workers: the first worker to want it records it under a lock, the others wait for the
+    lock and open it (record() renames a complete dataset into place)."""
+    import fcntl
+
+    from sim.dataset import MANIFEST, open_dataset, record
+
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # shared by the workers of this session
+    out = root / "datasets" / name
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / f".{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / MANIFEST).is_file():
+            record(config, out, previews=previews, progress=False)
+    return open_dataset(out)
+
+
 @pytest.fixture(scope="session")
 def dataset_2500(tmp_path_factory):
     """The paper's setting: five robots, 2500 frames each, seed 0."""
     from sim.config import SimConfig
-    from sim.dataset import open_dataset, record
 
-    out = tmp_path_factory.mktemp("datasets") / "seed0_2500"
-    record(SimConfig(seed=0, frames=2500), out, progress=False)
-    return open_dataset(out)
+    return _shared_dataset(tmp_path_factory, "seed0_2500", SimConfig(seed=0, frames=2500))
 
 
 @pytest.fixture(scope="session")
 def dataset_other_seed(tmp_path_factory):
     """Another seed (other jitter, light and parked cars), 1000 frames."""
     from sim.config import SimConfig
-    from sim.dataset import open_dataset, record
 
-    out = tmp_path_factory.mktemp("datasets") / "seed7_1000"
-    record(SimConfig(seed=7, frames=1000), out, previews=False, progress=False)
-    return open_dataset(out)
+    return _shared_dataset(tmp_path_factory, "seed7_1000", SimConfig(seed=7, frames=1000), previews=False)
 
 
 @pytest.fixture(scope="session")
 def small_dataset(tmp_path_factory):
     """A short five-robot dataset for command-level tests."""
     from sim.config import SimConfig
-    from sim.dataset import open_dataset, record
 
-    out = tmp_path_factory.mktemp("datasets") / "seed3_200"
-    record(SimConfig(seed=3, frames=200), out, previews=False, progress=False)
-    return open_dataset(out)
+    return _shared_dataset(tmp_path_factory, "seed3_200", SimConfig(seed=3, frames=200), previews=False)
 
 
 @pytest.fixture(scope="session")
 def query_dataset(tmp_path_factory):
     """Held-out queries for runs on small_dataset: the same places seen anew, another seed, robots 1-3."""
     from sim.config import SimConfig
-    from sim.dataset import open_dataset, record
 
-    out = tmp_path_factory.mktemp("datasets") / "queries_seed8"
-    record(SimConfig(seed=8, frames=200, robots=(1, 2, 3)), out, previews=False, progress=False)
-    return open_dataset(out)
+    return _shared_dataset(tmp_path_factory, "queries_seed8", SimConfig(seed=8, frames=200, robots=(1, 2, 3)),
+                           previews=False)
