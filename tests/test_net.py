@@ -3,6 +3,7 @@ the reference. Every process talks on loopback only, is bounded by a timeout and
 by its pid; the tests wait on lines the programs print, never on sleeps."""
 
 import json
+import os
 
 import pytest
 
@@ -15,9 +16,11 @@ def _memories(d, team):
 
 def test_lockstep_memories_are_byte_identical_to_learn(small_dataset, tmp_path):
     common = ["--team", "1,2,3", "--period", "5", "--seed", "3", "--no-figures"]
-    learned = run_cli("learn", small_dataset.path, *common, "--out", tmp_path / "learn", "--quiet", timeout=300)
+    # Paths relative to the user's directory, as a user types them (the robots run elsewhere).
+    dataset = os.path.relpath(small_dataset.path, tmp_path)
+    learned = run_cli("learn", dataset, *common, "--out", "learn", "--quiet", timeout=300, cwd=tmp_path)
     assert learned.returncode == 0, learned.stderr
-    net = run_cli("net", small_dataset.path, *common, "--out", tmp_path / "net", "--lockstep", timeout=300)
+    net = run_cli("net", dataset, *common, "--out", "net", "--lockstep", timeout=300, cwd=tmp_path)
     assert net.returncode == 0, net.stderr + net.stdout
     assert _memories(tmp_path / "net", (1, 2, 3)) == _memories(tmp_path / "learn", (1, 2, 3))
     a = json.loads((tmp_path / "learn" / "result.json").read_text())

@@ -149,8 +149,11 @@ class Launcher:
                  key_file: Path, lockstep: bool, realtime: bool = False, fps: float | None = None, checkpoint_every: int = CHECKPOINT_EVERY,
                  kills=None, resumes=None, frame_skip: bool = False, cameras=None, timeout: float = 1800.0,
                  say=print, echo_every: int = 100):
-        self.dataset, self.team, self.period, self.seed, self.rounds = Path(dataset), tuple(team), period, seed, rounds
-        self.loop, self.work, self.key_file, self.lockstep, self.realtime = loop, Path(work), Path(key_file), lockstep, realtime
+        # Absolute paths: the robots run in the project's directory, not the user's.
+        self.dataset, self.team, self.period, self.seed, self.rounds = (Path(dataset).resolve(), tuple(team), period,
+                                                                        seed, rounds)
+        self.loop, self.work, self.key_file = loop, Path(work).resolve(), Path(key_file).resolve()
+        self.lockstep, self.realtime = lockstep, realtime
         self.checkpoint_every, self.frame_skip, self.timeout, self.say = checkpoint_every, frame_skip, timeout, say
         self.echo_every, self.fps = echo_every, fps
         cameras = cameras or {r: r for r in self.team}
