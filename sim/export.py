@@ -46,6 +46,9 @@ def is_imported(ds) -> bool:
 def area_outlines(manifest: dict) -> dict:
     """area name -> (outline [K, 2] campus x, y, route [M, 2] or None), for the campus plan."""
     from sim.areas import AREA_SPECS
+    from sim.gl import setup_gl
+
+    setup_gl()  # sim.world loads dm_control, and so mujoco: headless, not its default GLFW
     from sim.world import area_class
 
     out = {}

@@ -1,6 +1,7 @@
 """robot-team export --mcap: datasets and runs as MCAP (foxglove-sdk), read back with the mcap reader."""
 
 import json
+import os
 
 import numpy as np
 
@@ -165,3 +166,12 @@ def test_run_export_with_a_link_model_has_each_recipients_fate(tmp_path, small_d
     assert lost > 0 and delivered > 0
     assert fates.count("loss") == lost and fates.count("delivered") == delivered
     assert all(k["hops"] >= 0 and k["origin"].startswith("robot") for k in keyframes)
+
+
+def test_the_export_command_prints_nothing_but_its_summary(small_dataset, tmp_path):
+    # Without MUJOCO_GL in the environment: the campus plan must not wake GLFW (a warning
+    # about a missing X display on a headless machine).
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    res = run_cli("export", small_dataset.path, "--mcap", tmp_path / "d.mcap", "--quiet", env=env)
+    assert res.returncode == 0 and res.stderr == "", res.stderr
+    assert res.stdout.startswith("dataset ") and "exported to" in res.stdout
