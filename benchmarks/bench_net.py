@@ -32,8 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from sim.config import SimConfig  # noqa: E402
-from sim.dataset import open_dataset, record  # noqa: E402
+from recorded import bench_dataset  # noqa: E402  (benchmarks/recorded.py, beside this script)
 from team.net.launcher import Launcher, make_key_file  # noqa: E402
 from team.sources import DatasetSource  # noqa: E402
 from team.team import BLIND_ID, Team, TeamConfig  # noqa: E402
@@ -68,16 +67,7 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dataset", default=None)
     args = p.parse_args()
-    if args.dataset:
-        ds = open_dataset(args.dataset)
-    else:
-        path = ROOT / "out" / "bench-net-dataset"
-        try:
-            ds = open_dataset(path)
-        except ValueError:
-            print(f"recording a 200-frame dataset into {path} (once)...")
-            record(SimConfig(seed=3, frames=200), path, force=True, previews=False, progress=False)
-            ds = open_dataset(path)
+    ds = bench_dataset(args.dataset, "bench-net-dataset", seed=3, frames=200, previews=False, progress=False)
     team = robot_ids(args.robots)
     work = Path(tempfile.mkdtemp(prefix="bench-net-"))
     key = make_key_file(work)

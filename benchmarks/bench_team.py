@@ -23,8 +23,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from memory import GNGParams, GrowingNeuralGas  # noqa: E402
-from sim.config import SimConfig  # noqa: E402
-from sim.dataset import open_dataset, record  # noqa: E402
+from recorded import bench_dataset  # noqa: E402  (benchmarks/recorded.py, beside this script)
 from sim.simulation import to_float  # noqa: E402
 from team.sources import DatasetSource  # noqa: E402
 from team.experiments.observers import ForeignFlows, ShareTrace  # noqa: E402
@@ -32,16 +31,7 @@ from team.team import Team, TeamConfig, TeamObserver  # noqa: E402
 
 
 def main() -> int:
-    if len(sys.argv) > 1:
-        ds = open_dataset(sys.argv[1])
-    else:
-        path = ROOT / "out" / "bench-dataset"
-        try:
-            ds = open_dataset(path)
-        except ValueError:
-            print(f"recording a 2500-frame dataset into {path} (once)...")
-            record(SimConfig(seed=0, frames=2500), path, force=True)
-            ds = open_dataset(path)
+    ds = bench_dataset(sys.argv[1] if len(sys.argv) > 1 else None)
     rounds = min(2500, ds.frames)
     team_ids = (1, 2, 3, 4, 5)
     source = DatasetSource(ds, team_ids, rounds)

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.errors import InputError
+from team.messages import check_addressing
 
 # ------------------------------------------------------------------ the path-loss model
 #
@@ -303,12 +304,7 @@ class LinkedBus:
 
     def broadcast(self, message, parent: int | None = None) -> None:
         """Queue ``message`` at its sender; ``parent``: the index of the transmission a relay forwards."""
-        if message.sender not in self.members:
-            raise ValueError(f"unknown sender {message.sender!r}")
-        if message.recipients is not None:
-            unknown = [r for r in message.recipients if r not in self.members or r == message.sender]
-            if unknown:
-                raise ValueError(f"{message.sender} addressed {unknown[0]!r}, not a teammate of it")
+        check_addressing(self.members, message)
         index = self.sent
         self.sent += 1
         self._sender.append(message.sender)

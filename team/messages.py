@@ -130,6 +130,16 @@ class MemoryDigest:
                    tuple(str(s) for s in d["dominant"]))
 
 
+def check_addressing(members, message) -> None:
+    """A bus's members may send, to teammates only (a bug, not bad input, when not)."""
+    if message.sender not in members:
+        raise ValueError(f"unknown sender {message.sender!r}")
+    if message.recipients is not None:
+        unknown = [r for r in message.recipients if r not in members or r == message.sender]
+        if unknown:
+            raise ValueError(f"{message.sender} addressed {unknown[0]!r}, not a teammate of it")
+
+
 class KeyframeBus:
     """Synchronous delivery: what is sent in round t is delivered in round t + 1. Carries
     anything with a ``sender`` and ``recipients`` (keyframe messages, digests). Records
@@ -145,12 +155,7 @@ class KeyframeBus:
 
     def broadcast(self, message, parent=None) -> None:
         """Send ``message`` to its recipients (every member but the sender when None)."""
-        if message.sender not in self.members:
-            raise ValueError(f"unknown sender {message.sender!r}")
-        if message.recipients is not None:
-            unknown = [r for r in message.recipients if r not in self.members or r == message.sender]
-            if unknown:
-                raise ValueError(f"{message.sender} addressed {unknown[0]!r}, not a teammate of it")
+        check_addressing(self.members, message)
         self._pending.append((self.sent, message))
         self.sent += 1
 
