@@ -226,3 +226,26 @@ def test_robot_refuses_bad_input_in_one_line(small_dataset, tmp_path, capsys):
         assert main(base + args) == 2
         err = capsys.readouterr().err
         assert words in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_ten_kills_and_resumes_lose_nothing_that_was_checkpointed(small_dataset, tmp_path):
+    # A robot alone is resumed as soon as it is killed (no teammate's round to wait for),
+    # so ten kills between checkpoints need no timing: each incarnation replays its
+    # dataset from the last checkpoint, memory and random streams restored, and the
+    # memory at the end is byte-identical to one run that was never killed.
+    kills = ",".join(f"2@{47 + 53 * k}" for k in range(10))       # never on a checkpoint round
+    resumes = ",".join(f"2@{48 + 53 * k}" for k in range(10))
+    common = ["--team", "2", "--period", "5", "--seed", "3", "--rounds", "600", "--loop", "--no-figures"]
+    net = run_cli("net", small_dataset.path, *common, "--lockstep", "--checkpoint-every", "20", "--kill", kills,
+                  "--resume", resumes, "--out", tmp_path / "net", timeout=600)
+    assert net.returncode == 0, net.stderr + net.stdout
+    learned = run_cli("learn", small_dataset.path, *common, "--out", tmp_path / "learn", "--quiet", timeout=300)
+    assert learned.returncode == 0, learned.stderr
+    assert _memories(tmp_path / "net", (2,)) == _memories(tmp_path / "learn", (2,))
+    r2 = json.loads((tmp_path / "net" / "result.json").read_text())["net"]["robots"]["robot2"]
+    incarnations = r2["incarnations"]
+    assert [i["state"] for i in incarnations] == ["killed"] * 10 + ["done"]
+    assert [i["killed_at"] for i in incarnations[:10]] == [47 + 53 * k for k in range(10)]
+    # each resumed from the last checkpoint before its predecessor's death
+    assert [i["resumed_from_checkpoint"] for i in incarnations[1:]] == [(47 + 53 * k) // 20 * 20 for k in range(10)]
+    assert r2["rounds_completed"] == 600

@@ -333,7 +333,8 @@ class NetRobot:
     def _rejoin(self) -> None:
         """A restarted robot joins at the team's current round: one past the newest marker heard
         from each teammate alive (waiting up to a lease for them), or its checkpoint's round."""
-        deadline = time.monotonic() + 2 * LEASE_MS / 1000.0
+        alone = set(self.team) == {self.id}   # a team of one has no one to wait for
+        deadline = time.monotonic() + (0.0 if alone else 2 * LEASE_MS / 1000.0)
         while time.monotonic() < deadline:
             self._drain(timeout=0.05)
             if self._alive and self._alive <= set(self._latest):
