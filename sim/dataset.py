@@ -656,12 +656,13 @@ IMPORTED_KEYS = ("format", "format_version", "source", "seed", "frames", "fps", 
                  "versions")
 IMPORTED_ROBOT_KEYS = ("id", "area", "file", "sha256", "frames_sha256")
 IMPORTED_SOURCE_KEYS = ("robot", "area", "name", "path", "topic", "size", "sha256", "frames_read", "fps")
+MAX_AREAS = 5  # an imported dataset's robots: a team's robots are 1-5
+AREA_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}$")  # an imported area's name
 
 
 def validate_imported(m: dict) -> None:
     """The manifest of an imported dataset (``sim.importer``): no seed, no config; robots 1..n
     named by the user's areas, and the sources they came from."""
-    from sim.importer import AREA_NAME, MAX_AREAS
 
     require_keys(m, "", IMPORTED_KEYS)
     if m["seed"] is not None:

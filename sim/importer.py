@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,9 +43,9 @@ import numpy as np
 from common import files
 from common.errors import InputError
 from sim.config import PREPROCESSED_SHAPE
+from sim.dataset import (AREA_NAME, FORMAT, FORMAT_VERSION, MANIFEST, MAX_AREAS, check_out, sha256_array,
+                         sha256_file, versions)
 
-MAX_AREAS = 5  # a team's robots are 1-5
-AREA_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}$")
 RATE_TOLERANCE = 0.01
 MAX_FPS = 1000.0
 
@@ -385,8 +384,6 @@ def import_dataset(areas, out, fps: float | None = None, frames: int | None = No
                    progress: bool = True) -> dict:
     """Import ``areas`` (``NAME=SOURCE`` texts) as a dataset at ``out``; returns its manifest."""
     from tqdm import tqdm
-
-    from sim.dataset import FORMAT, FORMAT_VERSION, MANIFEST, check_out, sha256_array, sha256_file, versions
 
     if not areas:
         raise ImportError_("give at least one --area NAME=SOURCE")
