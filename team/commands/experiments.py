@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from sim.dataset import open_dataset
@@ -38,16 +39,12 @@ def cmd_sweep(args) -> int:
     for spec in specs:
         spec.config().validate()  # every event names a robot of every team, within the run
     check_dataset_fits(ds, rounds, args.loop, args.teams)
-    engine = engine_of(args)
-    try:
+    with engine_of(args) as engine:
         if engine is not None:
             engine.start()  # an unreachable scheduler fails before --out is touched
         out = prepare_out(Path(args.out), "sweep")
         start = time.perf_counter()
         results = run_specs(ds, out, specs, jobs=args.jobs, progress=not args.quiet, desc="sweep", engine=engine)
-    finally:
-        if engine is not None:
-            engine.close()
     robots_csv, teams_csv = write_tables(out, results, specs)
     print(f"{len(specs)} runs ({sum(len(s.team) for s in specs)} memories) in {time.perf_counter() - start:.1f} s: "
           f"{robots_csv}, {teams_csv}")
@@ -57,20 +54,23 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+@contextmanager
 def engine_of(args):
-    """The engine of --engine/--scheduler: None (local processes) or an unconnected DaskEngine."""
-    return make_engine(args.engine, args.scheduler, jobs=args.jobs)
+    """The engine of --engine/--scheduler, closed on leaving: None (local processes) or a
+    DaskEngine, connected by its first use (or ``start()``)."""
+    engine = make_engine(args.engine, args.scheduler, jobs=args.jobs)
+    try:
+        yield engine
+    finally:
+        if engine is not None:
+            engine.close()
 
 
 def cmd_reproduce(args) -> int:
     start = time.perf_counter()
-    engine = engine_of(args)
-    try:
+    with engine_of(args) as engine:
         out = reproduce(Path(args.out), Scale(seeds=args.seeds, datasets=args.datasets), jobs=args.jobs,
                         progress=not args.quiet, engine=engine)
-    finally:
-        if engine is not None:
-            engine.close()
     timings = json.loads((out / "timings.json").read_text())
     print(f"reproduced in {time.perf_counter() - start:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in timings.items())})")
     print(f"report: {out / 'report.md'}; Figure 5: {out / 'figure5.png'}; fits: {out / 'fits.json'}")
@@ -82,12 +82,8 @@ def cmd_strategies(args) -> int:
     scale = CompareScale(strategies=tuple(args.strategies.split(",")) if args.strategies else CompareScale().strategies,
                          teams=tuple(args.teams), periods=tuple(args.periods), seeds=args.seeds,
                          datasets=args.datasets)
-    engine = engine_of(args)
-    try:
+    with engine_of(args) as engine:
         out = compare_strategies(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet, engine=engine)
-    finally:
-        if engine is not None:
-            engine.close()
     print(f"strategies compared in {time.perf_counter() - start:.0f} s: {out / 'strategies_report.md'}, "
           f"{out / 'strategies.png'}, {out / 'strategies_cells.csv'}")
     return 0
@@ -106,6 +102,9 @@ def cmd_demo(args) -> int:
 
 
 def add_engine_options(p) -> None:
+    """--jobs, --engine and --scheduler: how many processes, and where the runs execute."""
+    p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS,
+                   help=f"worker processes (default {DEFAULT_JOBS}: all cores; with --engine dask, the LocalCluster's)")
     p.add_argument("--engine", choices=ENGINES, default="local",
                    help="where the runs execute: local (this machine's processes, the default) or dask "
                         "(a dask.distributed cluster)")
@@ -115,7 +114,7 @@ def add_engine_options(p) -> None:
 
 
 def add_commands(sub) -> None:
-    jobs_help = f"worker processes (default {DEFAULT_JOBS}: all cores; with --engine dask, the LocalCluster's)"
+    jobs_help = f"worker processes (default {DEFAULT_JOBS}: all cores)"
     p = sub.add_parser("sweep", help="every team size x period x seed on a dataset (resumable)")
     p.add_argument("dataset")
     p.add_argument("--out", required=True)
@@ -131,7 +130,6 @@ def add_commands(sub) -> None:
     add_query_options(p)
     p.add_argument("--central", action="store_true",
                    help="also learn a central memory fed every keyframe sent (the paper's alternative)")
-    p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
     add_engine_options(p)
     add_quiet(p)
     p.set_defaults(func=cmd_sweep, paths=("dataset", "out", "queries"))
@@ -141,7 +139,6 @@ def add_commands(sub) -> None:
     p.add_argument("--seeds", type=positive("--seeds"), default=5, help="learning seeds per configuration (default 5)")
     p.add_argument("--datasets", type=positive("--datasets"), default=3,
                    help="training datasets recorded with different seeds, each with a query dataset (default 3)")
-    p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
     add_engine_options(p)
     add_quiet(p)
     p.set_defaults(func=cmd_reproduce, paths=("out",))
@@ -156,7 +153,6 @@ def add_commands(sub) -> None:
     p.add_argument("--seeds", type=positive("--seeds"), default=2, help="learning seeds per cell (default 2)")
     p.add_argument("--datasets", type=positive("--datasets"), default=2,
                    help="training datasets, each with a held-out query dataset (default 2)")
-    p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
     add_engine_options(p)
     add_quiet(p)
     p.set_defaults(func=cmd_strategies, paths=("out",))
