@@ -28,7 +28,7 @@ import numpy as np
 from common.files import write_csv, write_json, write_text
 from team.experiments.plots import plt, save_atomic
 from team.experiments.report import LEVEL, _and, _fmt, _jsonable
-from team.experiments.reproduce import PAPER_PERIODS, PAPER_TEAMS, ensure_dataset, training_dirs
+from team.experiments.reproduce import PAPER_PERIODS, PAPER_TEAMS, ensure_training_datasets, training_dirs
 from team.experiments.stats import bounded_mean_ci
 from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
 from team.experiments.worth import run_measures
@@ -318,13 +318,8 @@ def compare_strategies(out: Path, scale: CompareScale, jobs: int = 2, progress: 
     if engine is not None:
         engine.start()
     runs = plan(scale, out)
-    timings = {"datasets": 0.0}
-    training = {}
-    for d in training_dirs(scale.datasets, scale.dataset_seed):
-        training[d["index"]], t = ensure_dataset(out / d["train"], scale.frames, seed=d["seed"], progress=progress)
-        _, t2 = ensure_dataset(out / d["queries"], max(1, scale.frames // 2), seed=d["query_seed"],
-                               progress=progress)
-        timings["datasets"] += t + t2
+    training, _, seconds = ensure_training_datasets(out, scale.datasets, scale.dataset_seed, scale.frames, progress)
+    timings = {"datasets": seconds}
     results = {}
     for stage in ("grid", "deaths"):
         start = time.perf_counter()

@@ -31,7 +31,7 @@ from team.experiments.compare import _interval
 from team.experiments.plots import plt, save_atomic
 from team.experiments.queries import QUERY_STRIDE, QuerySet
 from team.experiments.report import LEVEL, _fmt, _jsonable, _signed
-from team.experiments.reproduce import ensure_dataset, training_dirs
+from team.experiments.reproduce import ensure_training_datasets
 from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
 from team.experiments.worth import run_measures
 from team.links import CommsError, parse_comms
@@ -347,21 +347,15 @@ def links_study(out: Path, scale: LinksScale, jobs: int = 2, progress: bool = Tr
         raise SweepError("--dataset and --queries go together: a study needs held-out queries for its dataset")
     out = prepare_out(Path(out), "links")
     timings = {"datasets": 0.0}
-    training, query_dirs = {}, {}
     if dataset is not None:
         if scale.frames > dataset.frames:
             raise SweepError(f"--frames {scale.frames}: the dataset {dataset.path} has {dataset.frames} frames")
         for n in scale.teams:
             QuerySet(queries, team_of(n), QUERY_STRIDE, training=dataset)  # held out, with every robot: checked now
-        training[0], query_dirs[0] = dataset, queries.path
+        training, query_dirs = {0: dataset}, {0: queries.path}
     else:
-        for d in training_dirs(scale.datasets, scale.dataset_seed):
-            k = d["index"]
-            training[k], t = ensure_dataset(out / d["train"], scale.frames, seed=d["seed"], progress=progress)
-            _, t2 = ensure_dataset(out / d["queries"], max(1, scale.frames // 2), seed=d["query_seed"],
-                                   progress=progress)
-            query_dirs[k] = out / d["queries"]
-            timings["datasets"] += t + t2
+        training, query_dirs, timings["datasets"] = ensure_training_datasets(out, scale.datasets, scale.dataset_seed,
+                                                                             scale.frames, progress)
     specs = plan(scale, query_dirs)
     start = time.perf_counter()
     results = {}

@@ -99,6 +99,20 @@ def ensure_dataset(path: Path, frames: int, seed: int = 0, progress: bool = True
     return open_dataset(path), time.perf_counter() - start
 
 
+def ensure_training_datasets(out: Path, count: int, first_seed: int, frames: int, progress: bool = True):
+    """``count`` training datasets of ``frames`` frames in ``out`` (``training_dirs``), each
+    with its held-out query dataset of half as many, reused when already recorded: returns
+    ({k: training Dataset}, {k: query dataset directory}, seconds spent recording)."""
+    training, queries, seconds = {}, {}, 0.0
+    for d in training_dirs(count, first_seed):
+        k = d["index"]
+        training[k], t = ensure_dataset(out / d["train"], frames, seed=d["seed"], progress=progress)
+        _, t2 = ensure_dataset(out / d["queries"], max(1, frames // 2), seed=d["query_seed"], progress=progress)
+        queries[k] = out / d["queries"]
+        seconds += t + t2
+    return training, queries, seconds
+
+
 def dataset_dirs(scale: Scale) -> list[dict]:
     """Per training dataset: its directory names and seed."""
     return training_dirs(scale.datasets, scale.dataset_seed)
