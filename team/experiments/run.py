@@ -173,36 +173,9 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     places = source.places(walls=spec.walls) if spec is not None else None
     team = Team(config, observers=observers, places=places)
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
-    # The areas by robot: the campus's, or an imported dataset's own names (sim.importer).
-    area_names = {**ROBOT_AREAS, **getattr(source, "areas", {})}
-    reference = AppearanceReference(source.recorded(), area_names)  # built once, used for every robot
-    robots = [robot_summary(r, trace, reference, area_names) for r in team.robots]
-    sighted = [r for r in robots if not r["blind"]]
-    means = team_shares(team.robots)
-    result = {
-        "format": RESULT_FORMAT,
-        "format_version": RESULT_FORMAT_VERSION,
-        "team": list(config.team),
-        "period": config.period,
-        "seed": config.seed,
-        "blind": config.blind,
-        "rounds": config.rounds,
-        "source": source.kind,
-        "config": config.to_dict(),
-        "run": options.to_dict(),
-        "robots": robots,
-        "team_share_percent": means["share_percent"],
-        "team_teammate_percent": means["teammate_percent"],
-        "team_noise_percent": means["noise_percent"],
-        "team_share_percent_late": trace.late_mean(trace.trace["team_share_percent"]),
-        "appearance_agreement": _pooled_agreement(sighted),
-        "keyframes_sent": team.bus.sent,
-        **({"links": team.bus.summary()} if spec is not None else {}),
-        "bandwidth": bandwidth.summary(source.recorded(), config.rounds, source.fps),
-        **({"events": config.to_dict()["events"]} if config.events else {}),
-        "trace": trace.trace,
-        **(extra or {}),
-    }
+    result = {**run_result(config, options, source, team.robots, trace, bandwidth, team.bus.sent),
+              **({"links": team.bus.summary()} if spec is not None else {}),
+              **(extra or {})}
     if central is not None:
         result["central"] = {"nodes": central.asker.memory.n_nodes_, "keyframes_received": central.received,
                              "composition": _composition(central.asker)}
@@ -216,7 +189,7 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
         if config.events:
             result["event_measures"] = event_measures(query_trace.trace, config.events, queries)
     if flows is not None:
-        for summary in robots:
+        for summary in result["robots"]:
             if not summary["blind"]:
                 summary["dynamics"] = dict(flows.counts[summary["name"]])
     with StagedDirectory(out, replace=replace or owned) as tmp:
@@ -234,6 +207,41 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
             write_figures(team, trace, result, tmp)
         write_json(tmp / "result.json", result)
     return result
+
+
+def run_result(config: TeamConfig, options: RunOptions, source, robots, trace: ShareTrace, bandwidth: Bandwidth,
+               keyframes_sent: int) -> dict:
+    """A run's result.json without its optional parts: the team, each robot's summary and
+    the share measures from the memories of ``robots`` (team.team.Robot), the trace and the
+    bandwidth. Written by ``run_team`` and by ``net`` (team.net.launcher), so both give the
+    same result for the same memories."""
+    # The areas by robot: the campus's, or an imported dataset's own names (sim.importer).
+    area_names = {**ROBOT_AREAS, **getattr(source, "areas", {})}
+    reference = AppearanceReference(source.recorded(), area_names)  # built once, used for every robot
+    summaries = [robot_summary(r, trace, reference, area_names) for r in robots]
+    means = team_shares(robots)
+    return {
+        "format": RESULT_FORMAT,
+        "format_version": RESULT_FORMAT_VERSION,
+        "team": list(config.team),
+        "period": config.period,
+        "seed": config.seed,
+        "blind": config.blind,
+        "rounds": config.rounds,
+        "source": source.kind,
+        "config": config.to_dict(),
+        "run": options.to_dict(),
+        "robots": summaries,
+        "team_share_percent": means["share_percent"],
+        "team_teammate_percent": means["teammate_percent"],
+        "team_noise_percent": means["noise_percent"],
+        "team_share_percent_late": trace.late_mean(trace.trace["team_share_percent"]),
+        "appearance_agreement": _pooled_agreement([r for r in summaries if not r["blind"]]),
+        "keyframes_sent": keyframes_sent,
+        "bandwidth": bandwidth.summary(source.recorded(), config.rounds, source.fps),
+        **({"events": config.to_dict()["events"]} if config.events else {}),
+        "trace": trace.trace,
+    }
 
 
 def write_messages(path: Path, messages, fates=(), composition=None) -> None:

@@ -42,13 +42,12 @@ from common.errors import InputError
 from common.files import StagedDirectory, copy_file, write_json
 from memory import GrowingNeuralGas
 from team.experiments.observers import Bandwidth, ShareTrace
-from team.experiments.run import (RESULT_FORMAT, RESULT_FORMAT_VERSION, AppearanceReference, RunOptions,
-                                  _pooled_agreement, robot_summary, write_figures)
+from team.experiments.run import RunOptions, run_result, write_figures
 from team.experiments.sweep import dataset_record
 from team.net.robot import CHECKPOINT_EVERY, LEASE_MS, summarise_latency
 from team.net.wire import REASONS
 from team.sources import DatasetSource
-from team.team import Robot, TeamConfig, TeamConfigError, source_name, team_shares
+from team.team import Robot, TeamConfig, TeamConfigError, source_name
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -382,27 +381,9 @@ def gather(config: TeamConfig, dataset, loop: bool, work: Path, out: Path, launc
         bandwidth.messages[source_name(rid)] = final.get("sent_in_all", final["sent"])["keyframe"]
         bandwidth.bytes[source_name(rid)] = final["keyframe_bytes"]
     source = DatasetSource(dataset, config.team, config.rounds, loop=loop)
-    reference = AppearanceReference(source.recorded())
-    summaries = [robot_summary(r, trace, reference) for r in robots]
-    means = team_shares(robots)
-    net = _net_section(config, reports, launcher)
-    result = {
-        "format": RESULT_FORMAT, "format_version": RESULT_FORMAT_VERSION,
-        "team": list(config.team), "period": config.period, "seed": config.seed, "blind": config.blind,
-        "rounds": config.rounds, "source": source.kind, "config": config.to_dict(), "run": options.to_dict(),
-        "robots": summaries,
-        "team_share_percent": means["share_percent"], "team_teammate_percent": means["teammate_percent"],
-        "team_noise_percent": means["noise_percent"],
-        "team_share_percent_late": trace.late_mean(trace.trace["team_share_percent"]),
-        "appearance_agreement": _pooled_agreement(summaries),
-        "keyframes_sent": sum(bandwidth.messages.values()),
-        "bandwidth": bandwidth.summary(source.recorded(), config.rounds, source.fps),
-        **({"events": config.to_dict()["events"]} if config.events else {}),
-        "trace": trace.trace,
-        "dataset": dataset_record(dataset, loop),
-        "transport": "zenoh",
-        "net": net,
-    }
+    result = {**run_result(config, options, source, robots, trace, bandwidth, sum(bandwidth.messages.values())),
+              "dataset": dataset_record(dataset, loop), "transport": "zenoh",
+              "net": _net_section(config, reports, launcher)}
     with StagedDirectory(out, replace=replace) as tmp:
         for robot in robots:
             copy_file(_final_memory(work, robot.id), tmp / f"{robot.name}_memory.npz")
