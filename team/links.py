@@ -7,7 +7,7 @@ comma-separated ``key=value`` terms (:func:`parse_comms`):
 
 - ``range=R``: a link exists while the two robots' cameras are within R metres;
 - ``walls=on`` (``wall_db=D``, default 10): a log-distance path-loss model
-  (:func:`delivery_probability`) in which each geom a ray between the two cameras crosses
+  (:func:`delivery_probability`) in which each wall a ray between the two cameras crosses
   (``sim.radio.WallCounter``, ``mujoco.mj_ray``) costs D dB; a delivery gets through with
   the probability that the received power, with log-normal shadowing, clears the
   receiver's sensitivity;
