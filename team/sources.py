@@ -7,10 +7,13 @@ in [0, 1], computed the same way (``sim.simulation.preprocess`` then ``to_float`
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from common.errors import InputError
 from sim.config import CameraConfig, SimConfig
+from sim.farm import RenderFarm
 from sim.radio import WallCounter
 from sim.simulation import CampusSim, preprocess, to_float
 from team.links import Places
@@ -63,30 +66,49 @@ class DatasetSource:
 
 
 class LiveSource:
-    """The running campus simulation: one tick per round."""
+    """The running campus simulation: one tick per round.
+
+    ``jobs`` > 1 renders the cameras on that many processes (:class:`sim.farm.RenderFarm`),
+    which run ahead of the team while it learns; the frames are the same whatever ``jobs``.
+    ``wait_s`` is the wall time the team spent waiting for frames (the simulation's share of
+    a run that the team could not hide)."""
 
     kind = "live"
 
-    def __init__(self, robots, seed: int, rounds: int, camera: CameraConfig | None = None):
+    def __init__(self, robots, seed: int, rounds: int, camera: CameraConfig | None = None, jobs: int = 1):
         self._preprocess = preprocess
         self.config = SimConfig(seed=seed, robots=tuple(robots), frames=rounds, camera=camera or CameraConfig())
         self.fps = float(self.config.fps)
-        self.sim = CampusSim(self.config)
+        self.jobs = max(1, min(int(jobs), len(self.config.robots)))
+        if self.jobs > 1:
+            self.farm, self.sim = RenderFarm(self.config, self.jobs), None
+        else:
+            self.farm, self.sim = None, CampusSim(self.config)
         self.robots = tuple(robots)
         self._seen = {r: [] for r in robots}
         self._poses = {r: [] for r in robots}
         self._next = 0
+        self.wait_s = 0.0
 
     def __call__(self, round_: int) -> dict:
         if round_ != self._next:
             raise ValueError(f"the live simulation runs forward only: asked for round {round_}, at {self._next}")
+        start = time.perf_counter()
+        if self.farm is not None:
+            tick = next(self.farm)
+            greys, poses = tick.frames, tick.poses
+        else:
+            greys, poses = {}, {}
+            for f in self.sim.capture():
+                greys[f.robot] = self._preprocess(f.rgb)
+                poses[f.robot] = f.pose
+            self.sim.advance()
+        self.wait_s += time.perf_counter() - start
         frames = {}
-        for f in self.sim.capture():
-            grey = self._preprocess(f.rgb)
-            self._seen[f.robot].append(grey)
-            self._poses[f.robot].append(f.pose)
-            frames[f.robot] = to_float(grey)
-        self.sim.advance()
+        for r in self.robots:
+            self._seen[r].append(greys[r])
+            self._poses[r].append(poses[r])
+            frames[r] = to_float(greys[r])
         self._next += 1
         return frames
 
@@ -100,4 +122,7 @@ class LiveSource:
         return Places(self._poses, self.fps, counter)
 
     def close(self):
-        self.sim.close()
+        if self.farm is not None:
+            self.farm.close()
+        if self.sim is not None:
+            self.sim.close()

@@ -135,6 +135,11 @@ def test_live_equals_learn_on_a_short_run(tmp_path):
     ra = json.loads((tmp_path / "learn" / "result.json").read_text())
     rb = json.loads((tmp_path / "live" / "result.json").read_text())
     assert ra["robots"] == rb["robots"] and ra["trace"] == rb["trace"]
+    # A live run says how fast it went (learn, a replay, does not: its result is reproducible).
+    timing = rb["timing"]
+    assert "timing" not in ra and timing["rounds"] == 60 and timing["render_jobs"] >= 1
+    assert timing["ticks_per_s"] == pytest.approx(60 / timing["seconds"], rel=1e-3)
+    assert 0 <= timing["waiting_for_frames_s"] <= timing["seconds"]
 
 
 def test_keyframes_arrive_one_round_later_and_in_order(small_dataset):

@@ -10,6 +10,7 @@ from pathlib import Path
 from common.errors import InputError, SchemaError
 from sim.config import CameraConfig, parse_size
 from sim.dataset import open_dataset
+from sim.farm import default_render_jobs
 from sim.gl import setup_gl
 from team.commands.options import add_quiet, int_list, positive, whole
 from team.experiments.queries import QUERY_EVERY, QUERY_STRIDE, QueryError, QuerySet
@@ -106,12 +107,13 @@ def cmd_learn(args) -> int:
                 args.query_every)
 
 
-def _live_source(team, live: dict):
+def _live_source(team, live: dict, jobs: int | None = None):
     w, h = live["size"]
     camera = CameraConfig(width=w, height=h, gl=live["gl"])
     camera.validate()
     setup_gl(live["gl"])
-    return LiveSource(team, live["seed"], live["frames"], camera)
+    return LiveSource(team, live["seed"], live["frames"], camera,
+                      jobs=default_render_jobs(len(team)) if jobs is None else jobs)
 
 
 def cmd_live(args) -> int:
@@ -121,7 +123,7 @@ def cmd_live(args) -> int:
     config.validate()
     w, h = parse_size(args.size)
     live = {"seed": args.seed, "frames": args.frames, "size": [w, h], "gl": args.gl}
-    source = _live_source(config.team, live)
+    source = _live_source(config.team, live, args.jobs)
     try:
         return _run(config, source, args, {"live": live},
                     RunOptions(figures=not args.no_figures, log_messages=args.log_messages, central=args.central))
@@ -249,6 +251,9 @@ def add_commands(sub) -> None:
     p.add_argument("--frames", type=positive("--frames"), default=2500, help="rounds (one camera frame each) to run (default 2500)")
     p.add_argument("--size", default="320x240", help="render size (default 320x240)")
     p.add_argument("--gl", default="egl", choices=["egl", "osmesa"])
+    p.add_argument("--jobs", type=positive("--jobs"), default=None,
+                   help="processes rendering the cameras, ahead of the team (default: one per core; "
+                        "the frames are the same whatever the number)")
     p.set_defaults(func=cmd_live, paths=("out",))
 
     p = sub.add_parser("rerun", help="repeat a run from its own result.json (identical memories and result)")

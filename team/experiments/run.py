@@ -25,6 +25,7 @@ run, and an earlier run in its place is replaced only by a complete new one.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -143,6 +144,14 @@ def check_run_dir(out, replace: bool, option: str = "--out") -> str:
                             replace=replace)
 
 
+def live_timing(rounds: int, seconds: float, source) -> dict:
+    """The ``timing`` block of a live run: ticks (rounds) per second of the whole loop, the
+    simulation's real-time rate, and the wall time the team waited for frames."""
+    return {"rounds": rounds, "seconds": round(seconds, 4), "ticks_per_s": round(rounds / seconds, 3),
+            "sim_fps": source.fps, "realtime_factor": round(rounds / seconds / source.fps, 3),
+            "render_jobs": source.jobs, "waiting_for_frames_s": round(source.wait_s, 4)}
+
+
 def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOptions(), progress: bool = True,
              extra: dict | None = None, replace: bool = True, owned: bool = False, queries=None,
              query_every: int = QUERY_EVERY) -> dict:
@@ -172,10 +181,16 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     spec = config.comms_spec()
     places = source.places(walls=spec.walls) if spec is not None else None
     team = Team(config, observers=observers, places=places)
+    start = time.perf_counter()
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
+    seconds = time.perf_counter() - start
     result = {**run_result(config, options, source, team.robots, trace, bandwidth, team.bus.sent),
               **({"links": team.bus.summary()} if spec is not None else {}),
               **(extra or {})}
+    if getattr(source, "kind", None) == "live":
+        # A live run is a wall-clock run: how fast it went is part of what it did (and the
+        # one part of its result.json that a rerun does not repeat).
+        result["timing"] = live_timing(config.rounds, seconds, source)
     if central is not None:
         result["central"] = {"nodes": central.asker.memory.n_nodes_, "keyframes_received": central.received,
                              "composition": _composition(central.asker)}

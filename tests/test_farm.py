@@ -1,0 +1,54 @@
+"""The render farm: the campus rendered by several processes gives the recorded frames."""
+
+import numpy as np
+
+from sim.config import SimConfig
+from sim.farm import RenderFarm, split_robots
+from team.sources import LiveSource
+
+
+def test_split_covers_every_camera_once():
+    assert split_robots((1, 2, 3, 4, 5), 2) == [(1, 3, 5), (2, 4)]
+    assert split_robots((4,), 3) == [(4,)]
+    groups = split_robots(tuple(range(1, 21)), 3)
+    assert sorted(r for g in groups for r in g) == list(range(1, 21))
+
+
+def test_two_processes_render_the_recorded_dataset_byte_for_byte(small_dataset):
+    # small_dataset is seed 3, 200 frames, robots 1-5 (recorded by sim.dataset.record).
+    n = 40
+    config = SimConfig(seed=3, frames=n)
+    with RenderFarm(config, jobs=2) as farm:
+        assert farm.jobs == 2
+        ticks = list(farm)
+    assert len(ticks) == n
+    for r in config.robots:
+        np.testing.assert_array_equal(np.stack([t.frames[r] for t in ticks]), small_dataset.load(r)["frames"][:n])
+        np.testing.assert_array_equal(np.stack([t.poses[r] for t in ticks]), small_dataset.load(r)["poses"][:n])
+    assert all(t > 0 for t in farm.cpu["render"])
+
+
+def test_a_live_source_on_two_processes_feeds_the_team_what_one_process_does():
+    one = LiveSource((2, 4), seed=5, rounds=12, jobs=1)
+    two = LiveSource((2, 4), seed=5, rounds=12, jobs=2)
+    try:
+        assert two.jobs == 2 and one.jobs == 1
+        for k in range(12):
+            a, b = one(k), two(k)
+            assert set(a) == set(b) == {2, 4}
+            for r in a:
+                assert a[r].dtype == np.float32 and a[r].shape == (4800,)
+                np.testing.assert_array_equal(a[r], b[r])
+    finally:
+        one.close()
+        two.close()
+
+
+def test_closing_a_farm_early_stops_its_processes():
+    # 500 ticks of work left when it is closed after 3: close() must not wait for them.
+    farm = RenderFarm(SimConfig(seed=0, frames=503, robots=(1, 2)), jobs=2)
+    for _ in range(3):
+        next(farm)
+    farm.close()
+    assert all(not p.is_alive() for p in farm._procs)
+    assert all(p.exitcode == 0 for p in farm._procs)  # stopped by the flag, not terminated
