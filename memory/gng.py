@@ -32,7 +32,6 @@ The public attributes (``weights_``, ``provenance_``, ``errors_``, ``edges_``,
 
 from __future__ import annotations
 
-import heapq
 import json
 import math
 import os
@@ -43,10 +42,19 @@ import numpy as np
 from common.files import write_npz
 from common.frames import FRAME_SHAPE
 
+from . import kernel as _k
 from .memfile import MEMORY_FORMAT_VERSION, load_memory_arrays
 from .params import NOISE_SOURCE, START_DATA, GNGParams
 
-__all__ = ["FRAME_SHAPE", "GrowingNeuralGas", "NOISE_SOURCE", "connected_components"]
+__all__ = ["DEFAULT_KERNEL", "FRAME_SHAPE", "GrowingNeuralGas", "KERNELS", "NOISE_SOURCE",
+           "connected_components"]
+
+#: The learning step's implementations: "numba", one compiled call per input
+#: (memory.kernel, the default, used by every command), and "numpy", the reference in
+#: numpy calls. They learn the same memories, up to the last bits of the GEMV's sums.
+KERNELS = ("numba", "numpy")
+DEFAULT_KERNEL = "numba"
+_fit_step = _k.fit_step
 
 # FRAME_SHAPE (common.frames): (height, width) of the grey camera frames the memory
 # learns, the default image shape of its figures. The memory itself takes any ``dim``.
@@ -172,16 +180,24 @@ class GrowingNeuralGas:
         sources: Sequence[str],
         params: GNGParams = GNGParams(),
         random_state: int | np.random.Generator | np.random.SeedSequence | None = None,
+        kernel: str = DEFAULT_KERNEL,
     ) -> None:
         self.dim = dim
         # Kept as a tuple: the column order of provenance must not change under us.
         self.sources = tuple(sources) if not isinstance(sources, str) else (sources,)
         self.params = params
         self.random_state = random_state
+        self._set_kernel(kernel)
         self._allocate()
         self._seed_start_nodes(_as_generator(random_state))
 
     # ------------------------------------------------------------------ set-up
+
+    def _set_kernel(self, kernel: str) -> None:
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {', '.join(map(repr, KERNELS))}, got {kernel!r}")
+        self.kernel = kernel
+        self._compiled = kernel == "numba"
 
     def _allocate(self) -> None:
         """Check the hyper-parameters and allocate the (empty) state."""
@@ -209,30 +225,40 @@ class GrowingNeuralGas:
         self._rows = _aligned_zeros((n, width))
         self._w = self._rows[:, :dim]  # views: BLAS handles the row stride
         self._p = self._rows[:, dim:dim + s]
+        # Every other piece of state lives in one float64 and one int64 array (views
+        # below), so that the compiled step (memory.kernel) takes it in a few arguments.
+        self._fstate = np.zeros(_k.F_HEADER + 2 * n)
+        self._fstate[:_k.F_ALPHA + 1] = (params.eps_b, params.eps_n, 1.0 - params.error_decay,
+                                          params.skip_distance, params.alpha)
         # Half squared norms |w|^2 / 2 of the weights, float64; +inf: a free slot never wins.
-        self._half_sq = np.full(n, np.inf)
-        self._err = np.full(n, -np.inf)  # -inf: a free slot never has the largest error
-        self._adj: list[dict[int, int]] = [{} for _ in range(n)]
-        self._live = np.zeros(n, dtype=bool)
-        self._free = list(range(n))  # a heap: new nodes take the lowest free slot
-        self._n_live = 0
+        self._half_sq = self._fstate[_k.F_HEADER:_k.F_HEADER + n]
+        self._half_sq[:] = np.inf
+        self._err = self._fstate[_k.F_HEADER + n:]  # -inf: a free slot never has the largest error
+        self._err[:] = -np.inf
+        self._istate = np.zeros(_k.I_HEADER + 2 * n + n * n, dtype=np.int64)
+        self._istate[_k.I_PREV] = -1  # the previous input's winner, for frame skipping
+        self._istate[_k.I_DIM:_k.I_SKIP + 1] = (dim, params.max_edge_age, params.insert_every,
+                                                 n, int(params.skip_same_winner))
+        self._live = self._istate[_k.I_HEADER:_k.I_HEADER + n]  # 1: a live node's slot
+        self._wins = self._istate[_k.I_HEADER + n:_k.I_HEADER + 2 * n]  # wins, for the denormal guard
+        # The graph: edge ages between slots, -1 where there is no edge (symmetric).
+        self._ages = self._istate[_k.I_HEADER + 2 * n:].reshape(n, n)
+        self._ages[:] = -1
         self._slots_cache: np.ndarray | None = None
-
-        self.n_inputs_ = 0
-        self.n_skipped_ = 0
         self._clusters_cache = None
-        self._n_steps = 0  # learning steps (inputs not skipped): Algorithm 1 iterations
-        self._prev_winner = -1  # slot of the previous input's winner, for frame skipping
+        self._ready = False  # two nodes or more: the step can run (not so with start="data")
 
-        # Per-input buffers, reused so that a step allocates (almost) nothing.
-        self._xq = _aligned_zeros((width,))  # [x | q | 0 padding]
+        # Per-input buffers, reused so that a step allocates (almost) nothing:
+        # [x | q | 0 padding], [x | 0] (the compiled GEMV's input) and a difference.
+        self._buf = _aligned_zeros((3, width))
+        self._xq = self._buf[0]
         self._x = self._xq[:dim]
         self._q = self._xq[dim:dim + s]
-        self._diff = _aligned_zeros((width,))
+        self._x0 = self._buf[1]
+        self._diff = self._buf[2]
         self._diff_w = self._diff[:dim]
-        self._diff_n = _aligned_zeros((width,))  # for the neighbours
+        self._diff_n = _aligned_zeros((width,))  # for the neighbours (numpy kernel)
         self._q_last: Any = None  # the provenance last copied into _q
-        self._wins = [0] * n  # wins per slot, for the denormal guard
         self._dots = np.zeros(n, dtype=np.float32)
         self._rank = np.zeros(n, dtype=np.float64)
         self._x_shape = (dim,)
@@ -241,11 +267,62 @@ class GrowingNeuralGas:
         # storage.)
         self._buffers = (self._xq, self._x, self._x.dot, self._q, self._rows, self._w,
                          self._dots, self._rank, self._half_sq, self._err, self._diff,
-                         self._diff_w, self._diff_n, self._adj, self._wins)
+                         self._diff_w, self._diff_n, self._ages, self._wins)
         self._rates = (params.eps_b, params.eps_n, params.max_edge_age, params.insert_every,
                        params.max_nodes, 1.0 - params.error_decay, params.skip_same_winner,
                        params.skip_distance)
         self._one_hot = {name: np.eye(s, dtype=np.float32)[i] for i, name in enumerate(sources)}
+
+    # Counters, kept in the int64 state array.
+    @property
+    def n_inputs_(self) -> int:
+        """Inputs given to partial_fit (skipped ones included)."""
+        return int(self._istate[_k.I_INPUTS])
+
+    @n_inputs_.setter
+    def n_inputs_(self, value: int) -> None:
+        self._istate[_k.I_INPUTS] = value
+
+    @property
+    def n_skipped_(self) -> int:
+        """Inputs skipped by the frame skipping."""
+        return int(self._istate[_k.I_SKIPPED])
+
+    @n_skipped_.setter
+    def n_skipped_(self, value: int) -> None:
+        self._istate[_k.I_SKIPPED] = value
+
+    @property
+    def _n_steps(self) -> int:  # learning steps (inputs not skipped): Algorithm 1 iterations
+        return int(self._istate[_k.I_STEPS])
+
+    @_n_steps.setter
+    def _n_steps(self, value: int) -> None:
+        self._istate[_k.I_STEPS] = value
+
+    @property
+    def _prev_winner(self) -> int:  # slot of the previous input's winner, -1: none
+        return int(self._istate[_k.I_PREV])
+
+    @_prev_winner.setter
+    def _prev_winner(self, value: int) -> None:
+        self._istate[_k.I_PREV] = value
+
+    @property
+    def _n_live(self) -> int:
+        return int(self._istate[_k.I_LIVE_COUNT])
+
+    @_n_live.setter
+    def _n_live(self, value: int) -> None:
+        self._istate[_k.I_LIVE_COUNT] = value
+
+    def _neighbours(self, slot: int) -> list[int]:
+        """Slots joined to ``slot`` by an edge, ascending."""
+        return np.flatnonzero(self._ages[slot] >= 0).tolist()
+
+    def _free_slot(self) -> int:
+        """The lowest free slot (there is one: the caller checked the node count)."""
+        return int(np.argmin(self._live))
 
     def _seed_start_nodes(self, rng: np.random.Generator) -> None:
         # Algorithm 1, first line: "Set two nodes containing random values, age edge = 0,
@@ -257,29 +334,29 @@ class GrowingNeuralGas:
         noise = self._one_hot[NOISE_SOURCE]
         a = self._new_slot(start[0], noise, 0.0)
         b = self._new_slot(start[1], noise, 0.0)
-        self._adj[a][b] = 0
-        self._adj[b][a] = 0
+        self._ages[a, b] = self._ages[b, a] = 0
 
     def _new_slot(self, weights: np.ndarray, provenance: np.ndarray, error: float) -> int:
-        slot = heapq.heappop(self._free)
+        slot = self._free_slot()
         self._w[slot] = weights
         self._p[slot] = provenance
         w = self._w[slot]
         self._half_sq[slot] = 0.5 * float(w.dot(w))
         self._wins[slot] = 0
         self._err[slot] = error
-        self._live[slot] = True
+        self._live[slot] = 1
         self._n_live += 1
+        self._ready = self._n_live >= 2
         self._slots_cache = None
         return slot
 
     def _remove_slot(self, slot: int) -> None:
         """Free an isolated node's slot (its row is left as is; it can never win)."""
-        self._live[slot] = False
+        self._live[slot] = 0
         self._half_sq[slot] = np.inf
         self._err[slot] = -np.inf
-        self._adj[slot].clear()
-        heapq.heappush(self._free, slot)
+        self._ages[slot, :] = -1
+        self._ages[:, slot] = -1
         self._n_live -= 1
         self._slots_cache = None
         if self._prev_winner == slot:
@@ -339,8 +416,37 @@ class GrowingNeuralGas:
             raise ValueError(f"x has shape {x_arr.shape}, expected ({self.dim},)")
         if x_arr.dtype.kind not in "biuf":
             raise ValueError(f"x must be real numbers, got dtype {x_arr.dtype}")
+        if self._compiled and self._ready:  # one compiled call: memory.kernel.fit_step
+            if x_arr.dtype.char != "f" or not x_arr.flags.c_contiguous:
+                with np.errstate(over="ignore", invalid="ignore"):  # inf is refused by the step
+                    x_arr = np.ascontiguousarray(x_arr, dtype=np.float32)
+            if q is not self._q_last:
+                self._q[:] = q
+                self._q_last = q
+            flags = _fit_step(x_arr, self._rows, self._buf, self._fstate, self._istate)
+            if flags > _k.SKIPPED:
+                self._after_compiled_step(flags)
+            return self
+        return self._partial_fit_numpy(x_arr, q)
+
+    def _after_compiled_step(self, flags: int) -> None:
+        """What the compiled step leaves to Python: its refusal of x, the slot cache, and
+        the periodic work that uses numpy's reductions (as the numpy kernel does it)."""
+        if flags & _k.BAD_INPUT:
+            raise ValueError("x contains NaN or inf (or values too large for float32)")
+        if flags & _k.TOPOLOGY:
+            self._slots_cache = None
+        if flags & _k.RENORMALISE:
+            self._renormalise_provenance()
+            if flags & _k.FLUSH_ALL:
+                for slot in self._slots().tolist():
+                    _flush_row(self._rows[slot])
+
+    def _partial_fit_numpy(self, x_arr: np.ndarray, q: Any) -> "GrowingNeuralGas":
+        """partial_fit in numpy calls (``kernel="numpy"``, the reference; and the start
+        nodes of ``start="data"`` for either kernel)."""
         (xq, xv, x_dot, q_view, rows, w_all, dots, rank, half_sq, err, diff, diff_w,
-         diff_n, adj, wins) = self._buffers
+         diff_n, ages, wins) = self._buffers
         (eps_b, eps_n, max_age, insert_every, max_nodes, keep_error, skip,
          skip_distance) = self._rates
 
@@ -383,14 +489,15 @@ class GrowingNeuralGas:
 
         # "increase the age of all the edges from s1 to its topological neighbours"
         # (noting those now over the age threshold, for the removal below).
-        n1 = adj[s1]
+        n1 = np.flatnonzero(ages[s1] >= 0)
         expired = None
-        for j in n1:
-            age = n1[j] + 1
-            n1[j] = age
-            adj[j][s1] = age
-            if age > max_age:
-                expired = [j] if expired is None else expired + [j]
+        if len(n1):
+            aged = ages[s1, n1] + 1
+            ages[s1, n1] = aged
+            ages[n1, s1] = aged
+            if aged.max() > max_age:
+                expired = n1[aged > max_age].tolist()
+        n1 = n1.tolist()
 
         # "update the error of s1": add the squared distance before moving.
         err[s1] += d2
@@ -426,8 +533,7 @@ class GrowingNeuralGas:
 
         # "if s1 and s2 are connected by an edge, set the age of the edge to 0, else
         # create an edge between them": one assignment does both.
-        n1[s2] = 0
-        adj[s2][s1] = 0
+        ages[s1, s2] = ages[s2, s1] = 0
 
         # "if edges are older than age threshold then remove edges"; "remove isolated
         # neurons". Only s1's edges aged this step and every other edge was within the
@@ -436,9 +542,8 @@ class GrowingNeuralGas:
         if expired is not None:
             for j in expired:
                 if j != s2:
-                    del n1[j]
-                    del adj[j][s1]
-                    if not adj[j]:
+                    ages[s1, j] = ages[j, s1] = -1
+                    if not (ages[j] >= 0).any():
                         self._remove_slot(j)
 
         # "if (current iteration is a multiple of lambda) and (maximum node count =
@@ -466,17 +571,16 @@ class GrowingNeuralGas:
         slot = self._new_slot(self._x, self._q, 0.0)
         for other in self._slots().tolist():
             if other != slot:
-                self._adj[slot][other] = 0
-                self._adj[other][slot] = 0
+                self._ages[slot, other] = self._ages[other, slot] = 0
         self.n_inputs_ += 1
         self._n_steps += 1
         return self
 
     def _insert_node(self) -> None:
-        err, adj, rows = self._err, self._adj, self._rows
+        err, ages, rows = self._err, self._ages, self._rows
         # "find node u with largest error" (ties: lowest slot).
         u = int(err.argmax())
-        nu = adj[u]
+        nu = self._neighbours(u)
         if not nu:
             # u has no neighbour to insert towards. Isolated nodes were removed just
             # before, so this only happens for a memory loaded from a file that holds
@@ -486,23 +590,20 @@ class GrowingNeuralGas:
         v = max(nu, key=lambda j: (err[j], -j))
         # "insert a new node r between u and v": halfway, weights and provenance (the
         # mean of two simplex rows is on the simplex).
-        r = heapq.heappop(self._free)
+        r = self._free_slot()
         row_r = rows[r]
         np.add(rows[u], rows[v], out=row_r)
         np.multiply(row_r, 0.5, out=row_r)
         w_r = self._w[r]
         self._half_sq[r] = 0.5 * float(w_r.dot(w_r))
         self._wins[r] = 0
-        self._live[r] = True
+        self._live[r] = 1
         self._n_live += 1
         self._slots_cache = None
         # "create edges between u and r, and v and r"; "remove edge between u and v".
-        del nu[v]
-        del adj[v][u]
-        nu[r] = 0
-        adj[v][r] = 0
-        adj[r][u] = 0
-        adj[r][v] = 0
+        ages[u, v] = ages[v, u] = -1
+        ages[u, r] = ages[r, u] = 0
+        ages[v, r] = ages[r, v] = 0
         # "decrease the error variables of u and v"; "set the error of node r" to u's
         # new error (Fritzke).
         err[u] *= self.params.alpha
@@ -545,15 +646,10 @@ class GrowingNeuralGas:
 
     def _edge_list(self) -> tuple[np.ndarray, np.ndarray]:
         slots = self._slots()
-        index = {int(s): i for i, s in enumerate(slots.tolist())}
-        pairs, ages = [], []
-        for s in slots.tolist():  # ascending slot = ascending node index
-            for t in sorted(self._adj[s]):
-                if t > s:
-                    pairs.append((index[s], index[t]))
-                    ages.append(self._adj[s][t])
-        return (np.array(pairs, dtype=np.int64).reshape(-1, 2),
-                np.array(ages, dtype=np.int64))
+        sub = self._ages[np.ix_(slots, slots)]
+        i, j = np.nonzero(np.triu(sub >= 0, 1))  # row by row: lexicographic (i, j), i < j
+        return (np.stack([i, j], axis=1).astype(np.int64).reshape(-1, 2),
+                sub[i, j].astype(np.int64))
 
     @property
     def edges_(self) -> np.ndarray:
@@ -576,11 +672,19 @@ class GrowingNeuralGas:
         """The connected components of the graph: int64 arrays of node indices.
 
         Each array is sorted; the list is ordered by smallest node index. Walked on the
-        slot adjacency directly and cached until the next input, since the team asks
-        for clusters and then a keyframe of one of them at every broadcast.
+        slot adjacency directly (compiled with ``kernel="numba"``) and cached until the
+        next input, since the team asks for clusters and then a keyframe of one of them
+        at every broadcast.
         """
         if self._clusters_cache is not None and self._clusters_cache[0] == self.n_inputs_:
             return self._clusters_cache[1]
+        if self._compiled:
+            labels = _k.component_labels(self._ages, self._slots())
+            order = np.argsort(labels, kind="stable")  # within a component: ascending
+            components = np.split(order, np.cumsum(np.bincount(labels))[:-1].tolist())
+            self._clusters_cache = (self.n_inputs_, components)
+            return components
+        adjacency = {slot: self._neighbours(slot) for slot in self._slots().tolist()}
         slots = self._slots().tolist()
         index = {slot: i for i, slot in enumerate(slots)}
         seen: set[int] = set()
@@ -593,7 +697,7 @@ class GrowingNeuralGas:
             while stack:
                 slot = stack.pop()
                 members.append(index[slot])
-                for other in self._adj[slot]:
+                for other in adjacency[slot]:
                     if other not in seen:
                         seen.add(other)
                         stack.append(other)
@@ -635,6 +739,12 @@ class GrowingNeuralGas:
         if self._n_live < 2:
             raise ValueError(f"the memory has {self._n_live} node(s): with start='data' the "
                              f"next input becomes a start node, no node wins it")
+        if self._compiled:  # the compiled step's own GEMV
+            x32 = np.ascontiguousarray(x, dtype=np.float32)
+            if x32.shape != self._x_shape:
+                raise ValueError(f"x has shape {x32.shape}, expected ({self.dim},)")
+            slot = int(_k.winner_slot(x32, self._rows, self._buf, self._fstate))
+            return int(np.searchsorted(self._slots(), slot)), self._p[slot].copy()
         (_, xv, _, _, _, w_all, dots, rank, half_sq, *_rest) = self._buffers
         xv[...] = np.asarray(x, dtype=np.float32)
         np.matmul(w_all, xv, dots)
@@ -731,8 +841,9 @@ class GrowingNeuralGas:
         return math.sqrt(float(sq_distance.mean()) / self.dim)
 
     def __repr__(self) -> str:
+        kernel = "" if self.kernel == DEFAULT_KERNEL else f", kernel={self.kernel!r}"
         return (f"GrowingNeuralGas(dim={self.dim}, sources={self.sources}, "
-                f"params={self.params!r}, random_state={self.random_state!r})")
+                f"params={self.params!r}, random_state={self.random_state!r}{kernel})")
 
     # ------------------------------------------------------------------ files
 
@@ -779,13 +890,16 @@ class GrowingNeuralGas:
         write_npz(path, arrays)  # atomic; equal memories give equal bytes
 
     @classmethod
-    def load(cls, path: str | os.PathLike, dim: int | None = None) -> "GrowingNeuralGas":
+    def load(cls, path: str | os.PathLike, dim: int | None = None,
+             kernel: str = DEFAULT_KERNEL) -> "GrowingNeuralGas":
         """Read a memory file written by :meth:`save`.
 
         Args:
             path: the memory file.
             dim: if given, the dimension the memory must have (e.g. the pixel count of
                 :data:`FRAME_SHAPE`).
+            kernel: the learning step of the loaded memory (see the constructor); the
+                file does not depend on it.
 
         Returns:
             a GrowingNeuralGas that holds the same arrays and continues learning exactly
@@ -807,6 +921,7 @@ class GrowingNeuralGas:
         self = cls.__new__(cls)
         self.dim, self.sources, self.params, self.random_state = (
             weights.shape[1], sources, params, None)
+        self._set_kernel(kernel)
         self._allocate()
         slots = arrays.get("state_slots", np.arange(z, dtype=np.int64))
         sq_norms = arrays.get("state_sq_norms")
@@ -820,14 +935,13 @@ class GrowingNeuralGas:
         for slot, count in zip(slots.tolist(), wins.tolist()):
             self._wins[slot] = int(count)
         self._err[slots] = arrays["errors"]
-        self._live[slots] = True
+        self._live[slots] = 1
         self._n_live = z
-        self._free = sorted(set(range(params.max_nodes)) - set(slots.tolist()))
-        heapq.heapify(self._free)
-        for (i, j), age in zip(arrays["edges"].tolist(), arrays["edge_ages"].tolist()):
-            a, b = int(slots[i]), int(slots[j])
-            self._adj[a][b] = age
-            self._adj[b][a] = age
+        self._ready = z >= 2
+        edges = arrays["edges"].reshape(-1, 2)
+        a, b = slots[edges[:, 0]], slots[edges[:, 1]]
+        self._ages[a, b] = arrays["edge_ages"]
+        self._ages[b, a] = arrays["edge_ages"]
         if "state_counters" in arrays:
             self.n_inputs_, self.n_skipped_, self._n_steps = arrays["state_counters"].tolist()
         if "state_prev_winner" in arrays:

@@ -1,0 +1,317 @@
+"""The compiled GNG step: one call of Algorithm 1 per input (numba, ``kernel="numba"``).
+
+:class:`memory.GrowingNeuralGas` keeps its whole state in a few arrays (see its module
+docstring); :func:`fit_step` runs one iteration of Algorithm 1 on them in one compiled
+call: the GEMV over every slot (``np.dot``, which numba sends to BLAS sgemv, on the full
+rows with the input padded by zeros, so the provenance columns add exact zeros), the two
+best slots, the winner's exact squared distance (BLAS sdot, as numpy's ``dot``), the
+ageing of the winner's edges, the moves of the winner and its neighbours with their
+cached half norms, the denormal guard, the edge refresh and expiry, the removal of
+isolated nodes, the insertion and the error decay. It does, operation for operation, the
+float32 and float64 arithmetic of the numpy reference (``kernel="numpy"``, in
+:mod:`memory.gng`), in the same order; only the GEMV's summation may differ in its last
+bits from numpy's (another BLAS entry point, 16 more zero columns).
+
+What depends on numpy's own reductions (the provenance renormalisation every 32 steps,
+the flush of every row every 1024) is left to the caller, which is told when by the
+returned flags.
+
+Compiled once per machine: ``cache=True`` keeps the machine code beside this file in
+``__pycache__``; where that directory cannot be written (a read-only install) numba uses
+its user-wide cache, and where neither is writable, ``NUMBA_CACHE_DIR`` is set to a
+directory in the system's temporary directory before numba is imported. Numba writes its
+cache files through a temporary file and a rename, so two processes compiling at once
+(pytest-xdist workers) do not corrupt it.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+
+def _writable(directory: Path) -> bool:
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=directory):
+            pass
+        return True
+    except OSError:
+        return False
+
+
+def _ensure_cache_dir() -> None:
+    """Give numba a writable cache directory if neither the in-tree nor the user-wide one is."""
+    given = os.environ.get("NUMBA_CACHE_DIR")
+    if given and _writable(Path(given)):
+        return
+    here = Path(__file__).resolve().parent / "__pycache__"
+    home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba"
+    if not given and (_writable(here) or _writable(home)):
+        return
+    os.environ["NUMBA_CACHE_DIR"] = str(Path(tempfile.gettempdir()) / f"robot-team-numba-{os.getuid()}")
+
+
+_ensure_cache_dir()
+
+import numba  # noqa: E402  (after the cache directory is settled: numba reads it on import)
+import numpy as np  # noqa: E402
+from numba import njit  # noqa: E402
+
+if os.environ.get("NUMBA_CACHE_DIR") and not numba.config.CACHE_DIR:  # numba imported before us
+    numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+
+# Layout of the int64 state array (istate): a header, then live flags, wins, edge ages.
+I_INPUTS, I_SKIPPED, I_STEPS, I_PREV, I_LIVE_COUNT = 0, 1, 2, 3, 4
+I_DIM, I_MAX_AGE, I_INSERT_EVERY, I_MAX_NODES, I_SKIP = 5, 6, 7, 8, 9
+I_HEADER = 16
+# Layout of the float64 state array (fstate): a header, then half squared norms, errors.
+F_EPS_B, F_EPS_N, F_KEEP_ERROR, F_SKIP_DISTANCE, F_ALPHA = 0, 1, 2, 3, 4
+F_HEADER = 8
+
+#: Flags returned by fit_step.
+SKIPPED, TOPOLOGY, RENORMALISE, FLUSH_ALL, BAD_INPUT = 1, 2, 4, 8, 16
+
+RENORMALISE_EVERY = 32     # as memory.gng's _RENORMALISE_EVERY
+FLUSH_EVERY_WINS = 8       # as memory.gng's _FLUSH_EVERY_WINS
+FLUSH_ALL_EVERY = 1024     # as memory.gng's _FLUSH_ALL_EVERY
+FLUSH_BELOW = np.float32(1e-20)  # numpy compares float32 rows with float32(1e-20)
+
+
+@njit(cache=True, nogil=True)
+def fit_step(x, rows, buf, fstate, istate):  # pragma: no cover - compiled
+    """One learning step on input ``x`` (float32 [dim], C-contiguous).
+
+    ``buf`` is float32 [3, width]: row 0 ``[x | q | 0]`` (q set by the caller), row 1
+    ``[x | 0]`` for the GEMV, row 2 scratch. Returns the flags (SKIPPED, TOPOLOGY: a node
+    was removed or inserted, RENORMALISE / FLUSH_ALL: the caller's periodic work is due,
+    BAD_INPUT: x has NaN or inf, nothing changed)."""
+    n, width = rows.shape
+    dim = istate[I_DIM]
+    xq = buf[0]
+    x0 = buf[1]
+    diff = buf[2]
+    for k in range(dim):
+        v = x[k]
+        xq[k] = v
+        x0[k] = v
+    half_xx = 0.5 * np.float64(np.dot(x0[:dim], x0[:dim]))
+    if not np.isfinite(half_xx):
+        return BAD_INPUT
+
+    half_sq = fstate[F_HEADER:F_HEADER + n]
+    err = fstate[F_HEADER + n:F_HEADER + 2 * n]
+    live = istate[I_HEADER:I_HEADER + n]
+    wins = istate[I_HEADER + n:I_HEADER + 2 * n]
+    ages = istate[I_HEADER + 2 * n:I_HEADER + 2 * n + n * n].reshape((n, n))
+
+    # The winner s1 and the second s2: |w|^2 / 2 - w.x, ties to the lowest slot.
+    dots = np.dot(rows, x0)
+    s1 = -1
+    s2 = -1
+    best = np.inf
+    best2 = np.inf
+    for i in range(n):
+        r = half_sq[i] - np.float64(dots[i])
+        if r < best:
+            best2 = best
+            s2 = s1
+            best = r
+            s1 = i
+        elif r < best2:
+            best2 = r
+            s2 = i
+
+    row1 = rows[s1]
+    for k in range(width):
+        diff[k] = xq[k] - row1[k]
+    d2 = np.float64(np.dot(diff[:dim], diff[:dim]))
+
+    istate[I_INPUTS] += 1
+    if istate[I_SKIP] != 0 and s1 == istate[I_PREV] and d2 < fstate[F_SKIP_DISTANCE]:
+        istate[I_SKIPPED] += 1
+        return SKIPPED
+    istate[I_PREV] = s1
+    steps = istate[I_STEPS] + 1
+    istate[I_STEPS] = steps
+
+    # Age the winner's edges, noting its neighbours.
+    max_age = istate[I_MAX_AGE]
+    neighbours = np.empty(n, dtype=np.int64)
+    nn = 0
+    for j in range(n):
+        a = ages[s1, j]
+        if a >= 0:
+            a += 1
+            ages[s1, j] = a
+            ages[j, s1] = a
+            neighbours[nn] = j
+            nn += 1
+
+    err[s1] += d2
+
+    eps_b = fstate[F_EPS_B]
+    eps_n = fstate[F_EPS_N]
+    wx = np.float64(dots[s1])
+    c = 1.0 - eps_b
+    half_sq[s1] = c * c * half_sq[s1] + eps_b * c * wx + eps_b * eps_b * half_xx
+    e32 = np.float32(eps_b)
+    for k in range(width):
+        row1[k] = row1[k] + diff[k] * e32
+    if nn > 0 and eps_n > 0.0:
+        c = 1.0 - eps_n
+        cc = c * c
+        ec = eps_n * c
+        ee = eps_n * eps_n * half_xx
+        en32 = np.float32(eps_n)
+        for t in range(nn):
+            j = neighbours[t]
+            row = rows[j]
+            for k in range(width):
+                row[k] = row[k] + (xq[k] - row[k]) * en32
+            half_sq[j] = cc * half_sq[j] + ec * np.float64(dots[j]) + ee
+
+    won = wins[s1] + 1
+    wins[s1] = won
+    if won % FLUSH_EVERY_WINS == 0:
+        for k in range(width):
+            if abs(row1[k]) < FLUSH_BELOW:
+                row1[k] = 0.0
+
+    ages[s1, s2] = 0
+    ages[s2, s1] = 0
+
+    flags = 0
+    for t in range(nn):
+        j = neighbours[t]
+        if j != s2 and ages[s1, j] > max_age:
+            ages[s1, j] = -1
+            ages[j, s1] = -1
+            isolated = True
+            for m in range(n):
+                if ages[j, m] >= 0:
+                    isolated = False
+                    break
+            if isolated:
+                live[j] = 0
+                half_sq[j] = np.inf
+                err[j] = -np.inf
+                istate[I_LIVE_COUNT] -= 1
+                if istate[I_PREV] == j:
+                    istate[I_PREV] = -1
+                flags |= TOPOLOGY
+
+    if steps % istate[I_INSERT_EVERY] == 0 and istate[I_LIVE_COUNT] < istate[I_MAX_NODES]:
+        if insert_node(rows, fstate, istate):
+            flags |= TOPOLOGY
+
+    keep = fstate[F_KEEP_ERROR]
+    for i in range(n):
+        err[i] *= keep
+
+    if steps % RENORMALISE_EVERY == 0:
+        flags |= RENORMALISE
+        if steps % FLUSH_ALL_EVERY == 0:
+            flags |= FLUSH_ALL
+    return flags
+
+
+@njit(cache=True, nogil=True)
+def insert_node(rows, fstate, istate):  # pragma: no cover - compiled
+    """Insert a node between the largest-error node u and its largest-error neighbour v
+    (ties: the lowest slot) in the lowest free slot; False when u has no neighbour."""
+    n = rows.shape[0]
+    dim = istate[I_DIM]
+    half_sq = fstate[F_HEADER:F_HEADER + n]
+    err = fstate[F_HEADER + n:F_HEADER + 2 * n]
+    live = istate[I_HEADER:I_HEADER + n]
+    wins = istate[I_HEADER + n:I_HEADER + 2 * n]
+    ages = istate[I_HEADER + 2 * n:I_HEADER + 2 * n + n * n].reshape((n, n))
+    u = 0
+    for i in range(1, n):
+        if err[i] > err[u]:
+            u = i
+    v = -1
+    for j in range(n):
+        if ages[u, j] >= 0 and (v < 0 or err[j] > err[v]):
+            v = j
+    if v < 0:
+        return False
+    r = 0
+    while live[r] != 0:
+        r += 1
+    row_r = rows[r]
+    row_u = rows[u]
+    row_v = rows[v]
+    half = np.float32(0.5)
+    for k in range(rows.shape[1]):
+        row_r[k] = (row_u[k] + row_v[k]) * half
+    w_r = row_r[:dim]
+    half_sq[r] = 0.5 * np.float64(np.dot(w_r, w_r))
+    wins[r] = 0
+    live[r] = 1
+    istate[I_LIVE_COUNT] += 1
+    ages[u, v] = -1
+    ages[v, u] = -1
+    ages[u, r] = 0
+    ages[r, u] = 0
+    ages[v, r] = 0
+    ages[r, v] = 0
+    alpha = fstate[F_ALPHA]
+    err[u] *= alpha
+    err[v] *= alpha
+    err[r] = err[u]
+    return True
+
+
+@njit(cache=True, nogil=True)
+def winner_slot(x, rows, buf, fstate):  # pragma: no cover - compiled
+    """The slot fit_step would pick as s1 for x (the same GEMV), without learning."""
+    n = rows.shape[0]
+    x0 = buf[1]
+    for k in range(x.shape[0]):
+        x0[k] = x[k]
+    dots = np.dot(rows, x0)
+    s1 = 0
+    best = np.inf
+    for i in range(n):
+        r = fstate[F_HEADER + i] - np.float64(dots[i])
+        if r < best:
+            best = r
+            s1 = i
+    return s1
+
+
+@njit(cache=True, nogil=True)
+def component_labels(ages, slots):  # pragma: no cover - compiled
+    """Connected components of the live nodes: label per node index (0..z-1), the
+    components numbered in the order of their smallest node index."""
+    z = slots.shape[0]
+    n = ages.shape[0]
+    index = np.full(n, -1, dtype=np.int64)
+    for i in range(z):
+        index[slots[i]] = i
+    labels = np.full(z, -1, dtype=np.int64)
+    stack = np.empty(z, dtype=np.int64)
+    label = 0
+    for start in range(z):
+        if labels[start] >= 0:
+            continue
+        labels[start] = label
+        top = 0
+        stack[0] = start
+        top = 1
+        while top > 0:
+            top -= 1
+            i = stack[top]
+            s = slots[i]
+            for t in range(n):
+                if ages[s, t] >= 0:
+                    j = index[t]
+                    if labels[j] < 0:
+                        labels[j] = label
+                        stack[top] = j
+                        top += 1
+        label += 1
+    return labels
