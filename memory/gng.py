@@ -678,10 +678,10 @@ class GrowingNeuralGas:
         """
         if self._clusters_cache is not None and self._clusters_cache[0] == self.n_inputs_:
             return self._clusters_cache[1]
-        if self._compiled:
-            labels = _k.component_labels(self._ages, self._slots())
-            order = np.argsort(labels, kind="stable")  # within a component: ascending
-            components = np.split(order, np.cumsum(np.bincount(labels))[:-1].tolist())
+        if self._compiled and self._n_live:
+            order, bounds = _k.components(self._ages, self._slots())
+            bounds = bounds.tolist()
+            components = [order[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
             self._clusters_cache = (self.n_inputs_, components)
             return components
         adjacency = {slot: self._neighbours(slot) for slot in self._slots().tolist()}
@@ -719,8 +719,12 @@ class GrowingNeuralGas:
         if not -len(clusters) <= c < len(clusters):
             raise IndexError(f"cluster {c} does not exist: the memory has {len(clusters)}")
         slots = self._slots()[clusters[c]]
-        vector = self._w[slots].mean(axis=0, dtype=np.float64)
-        prov = self._p[slots].mean(axis=0, dtype=np.float64)
+        if self._compiled:  # the same sums, row after row in slot order, compiled
+            vector = _k.row_mean(self._rows, slots, 0, self.dim)
+            prov = _k.row_mean(self._rows, slots, self.dim, self.dim + self._n_sources)
+        else:
+            vector = self._w[slots].mean(axis=0, dtype=np.float64)
+            prov = self._p[slots].mean(axis=0, dtype=np.float64)
         prov /= prov.sum()
         return vector.astype(np.float32), prov.astype(np.float32)
 

@@ -315,3 +315,46 @@ def component_labels(ages, slots):  # pragma: no cover - compiled
                         top += 1
         label += 1
     return labels
+
+
+@njit(cache=True, nogil=True)
+def components(ages, slots):  # pragma: no cover - compiled
+    """component_labels as (order, bounds): the node indices of component c are
+    ``order[bounds[c]:bounds[c + 1]]``, ascending."""
+    labels = component_labels(ages, slots)
+    z = labels.shape[0]
+    n_comp = 0
+    for i in range(z):
+        if labels[i] + 1 > n_comp:
+            n_comp = labels[i] + 1
+    bounds = np.zeros(n_comp + 1, dtype=np.int64)
+    for i in range(z):
+        bounds[labels[i] + 1] += 1
+    for c in range(n_comp):
+        bounds[c + 1] += bounds[c]
+    fill = bounds[:-1].copy()
+    order = np.empty(z, dtype=np.int64)
+    for i in range(z):  # ascending i: each component's members come out ascending
+        c = labels[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return order, bounds
+
+
+@njit(cache=True, nogil=True)
+def row_mean(rows, slots, start, stop):  # pragma: no cover - compiled
+    """float64 mean of ``rows[slots, start:stop]`` over the slots, summed row after row
+    in slot order (as numpy's ``mean(axis=0, dtype=np.float64)`` does), then divided by
+    their count."""
+    m = slots.shape[0]
+    out = np.empty(stop - start, dtype=np.float64)
+    first = rows[slots[0]]
+    for k in range(stop - start):
+        out[k] = np.float64(first[start + k])
+    for i in range(1, m):
+        row = rows[slots[i]]
+        for k in range(stop - start):
+            out[k] += np.float64(row[start + k])
+    for k in range(stop - start):
+        out[k] = out[k] / m
+    return out

@@ -20,10 +20,21 @@ class SourceError(InputError):
     """Frames asked of a source that it cannot give; the message says how to fix it."""
 
 
+#: DatasetSource converts frames to float32 a block of rounds at a time, every robot's
+#: block together taking about this many bytes (at least one round): each frame is
+#: converted once, in one numpy call per robot and block, and a 50-robot dataset is
+#: never held as float32 whole.
+CONVERT_BLOCK_BYTES = 16 << 20
+
+
 class DatasetSource:
     """Replay of a recorded dataset. With ``loop`` a run longer than the recording
     replays the recorded patrol again from its first frame (a robot driving its route
-    once more: the last and first frames are a lap apart, not one tick)."""
+    once more: the last and first frames are a lap apart, not one tick).
+
+    A round's frames are rows of a block of rounds converted together (``to_float`` on
+    the block: the same values as frame by frame); a new block is a new array, so a
+    frame handed out is never overwritten."""
 
     kind = "dataset"
 
@@ -41,10 +52,20 @@ class DatasetSource:
         self.n = dataset.frames
         # Each robot's area as the dataset names it (the campus's, or an imported dataset's own).
         self.areas = {e["id"]: e["area"] for e in dataset.manifest["robots"]}
+        round_bytes = sum(4 * int(np.prod(f.shape[1:])) for f in self.frames.values())  # as float32
+        self._block = max(1, min(self.n, CONVERT_BLOCK_BYTES // max(1, round_bytes)))
+        self._start = -1       # first frame index of the converted block
+        self._rows: dict = {}  # robot id -> float32 [block, 4800]
 
     def __call__(self, round_: int) -> dict:
         k = round_ % self.n
-        return {r: to_float(f[k]) for r, f in self.frames.items()}
+        i = k - self._start
+        if not 0 <= i < self._block or self._start < 0:
+            start = k - k % self._block
+            stop = min(start + self._block, self.n)
+            self._rows = {r: to_float(f[start:stop]) for r, f in self.frames.items()}
+            self._start, i = start, k - start
+        return {r: rows[i] for r, rows in self._rows.items()}
 
     def recorded(self) -> dict:
         """All recorded grey frames per robot (for appearance labels)."""

@@ -452,6 +452,16 @@ class Team:
 
     def step(self, frames: dict) -> None:
         """One round. ``frames`` maps sighted robot id -> 4800-d float32 frame."""
+        inboxes = self._start_round()
+        for robot in self.robots:
+            if not robot.active:                           # nothing is delivered to it
+                continue
+            robot.inbox = inboxes.get(robot.name, [])
+            robot.learn(None if robot.blind else frames[robot.id])  # steps 1 and 3
+        self._finish_round()
+
+    def _start_round(self) -> dict:
+        """Events and step 2 of round ``self.round``: the inboxes of the robots alive."""
         t = self.round
         for rid, kind in self._events.get(t, ()):         # a robot dies or joins at the start of a round
             robot = self.robot(rid)
@@ -468,11 +478,13 @@ class Team:
                 if robot.active:
                     for digest in digests:
                         robot.strategy.receive_digest(digest)
-        for robot in self.robots:
-            if not robot.active:                           # nothing is delivered to it
-                continue
-            robot.inbox = inboxes.get(robot.name, [])
-            robot.learn(None if robot.blind else frames[robot.id])  # steps 1 and 3
+        return inboxes
+
+    def _finish_round(self) -> None:
+        """Step 4 of round ``self.round`` (and relays, digests, the link model), then the
+        round's end for the observers."""
+        t = self.round
+        alive = {r.name for r in self.robots if r.active}
         if (t + 1) % self.config.period == 0:              # step 4, through the strategy
             living = [r.name for r in self.robots if r.active]
             for robot in self.robots:
@@ -507,10 +519,58 @@ class Team:
         return query_memories(self.living, frames)
 
     def run(self, source, progress: bool = True, desc: str = "rounds") -> "Team":
-        """Run ``config.rounds`` rounds, taking frames from ``source(round)``."""
-        rounds = range(self.config.rounds)
+        """Run ``config.rounds`` rounds, taking frames from ``source(round)``.
+
+        Without observers, on the paper's bus (no ``--comms``) and without digests, the
+        rounds between two broadcasts run robot by robot (:meth:`_run_window`): nothing
+        passes between robots there, so every memory gets the very inputs, in the very
+        order, of :meth:`step` round by round, and the memories are byte-identical; a
+        memory learns its inputs back to back while its rows are in the core's cache."""
+        total = self.config.rounds
+        bar = None
         if progress:  # tqdm only when shown: it creates a process-wide lock (a semaphore)
-            rounds = tqdm(rounds, desc=desc, unit="round", dynamic_ncols=True, leave=False, mininterval=0.5)
-        for _ in rounds:
-            self.step(source(self.round))
+            bar = tqdm(total=total - self.round, desc=desc, unit="round", dynamic_ncols=True, leave=False,
+                       mininterval=0.5)
+        while self.round < total:
+            start = self.round
+            stop = self._window_end(start, total)
+            if stop - start > 1:
+                self._run_window([source(t) for t in range(start, stop)])
+            else:
+                self.step(source(start))
+            if bar is not None:
+                bar.update(self.round - start)
+        if bar is not None:
+            bar.close()
         return self
+
+    def _window_end(self, start: int, total: int) -> int:
+        """The end (exclusive) of the rounds from ``start`` that may run robot by robot:
+        up to and including the next broadcast round, before the next event; ``start + 1``
+        when rounds must run one by one (observers, a link model, digests)."""
+        if self.observers or type(self.bus) is not KeyframeBus or self._digest_every:
+            return start + 1
+        period = self.config.period
+        stop = min(start + period - start % period, total)  # after the round that broadcasts
+        for t in range(start + 1, stop):
+            if t in self._events:
+                return t
+        return stop
+
+    def _run_window(self, frames: list) -> None:
+        """Rounds ``self.round`` .. ``+ len(frames) - 1`` (no event after the first, no
+        broadcast before the last: see :meth:`_window_end`), each robot's in turn."""
+        inboxes = self._start_round()
+        for robot in self.robots:
+            if not robot.active:
+                continue
+            robot.inbox = inboxes.get(robot.name, [])
+            for round_frames in frames:  # own frame and the first round's keyframes, then own frames
+                robot.learn(None if robot.blind else round_frames[robot.id])
+        alive = {r.name for r in self.robots if r.active}
+        for _ in frames[1:]:  # the end of each round but the last (no broadcast), the next's start
+            self.bus.end_round(self.round, alive)
+            self.round += 1
+            if self.bus.deliver(self.round, alive):  # nothing was sent: nothing to deliver
+                raise AssertionError("a keyframe was sent inside a window of rounds")
+        self._finish_round()
