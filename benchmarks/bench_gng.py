@@ -11,7 +11,9 @@ another scene now and then, all from one SeedSequence.
 
 Prints microseconds per input and inputs per second, with the paper's parameters, for
 
-* this package's GrowingNeuralGas (``partial_fit`` per frame, provenance "robot1");
+* this package's GrowingNeuralGas (``partial_fit`` per frame, provenance "robot1"), with
+  its compiled step (``kernel="numba"``, the default) and with the numpy reference
+  (``kernel="numpy"``), whose memories are checked identical to the compiled one's;
 * minigng's MiniGNG with the same parameters as far as it has them (``pip install -e
   .[bench]``);
 * the compute floor: the nearest-node search alone over 50 nodes, a GEMV with cached
@@ -83,14 +85,14 @@ def dataset_stream(directory: Path, n_frames: int) -> np.ndarray:
     return (frames[:n_frames].reshape(-1, DIM) / 255.0).astype(np.float32)
 
 
-def time_ours(stream: np.ndarray, params: GNGParams) -> tuple[float, int]:
+def time_ours(stream: np.ndarray, params: GNGParams, kernel: str = "numba") -> tuple[float, int, GrowingNeuralGas]:
     gc.collect()  # no collection of earlier garbage inside the timing
-    gng = GrowingNeuralGas(DIM, ["robot1", "noise"], params, random_state=0)
+    gng = GrowingNeuralGas(DIM, ["robot1", "noise"], params, random_state=0, kernel=kernel)
     fit = gng.partial_fit
     t0 = time.perf_counter()
     for x in stream:
         fit(x, "robot1")
-    return (time.perf_counter() - t0) / len(stream), gng.n_nodes_
+    return (time.perf_counter() - t0) / len(stream), gng.n_nodes_, gng
 
 
 def time_minigng(stream: np.ndarray, params: GNGParams) -> float:
@@ -129,11 +131,11 @@ def time_floor(stream: np.ndarray, n_nodes: int) -> float:
     return (time.perf_counter() - t0) / len(stream)
 
 
-def time_full_memory(stream: np.ndarray, max_nodes: int, n_timed: int) -> tuple[float, int]:
+def time_full_memory(stream: np.ndarray, max_nodes: int, n_timed: int, kernel: str = "numba") -> tuple[float, int]:
     """us per input once the memory has (nearly) filled, inserting every input."""
     gc.collect()  # no collection of earlier garbage inside the timing
     params = GNGParams(max_nodes=max_nodes, insert_every=1)
-    gng = GrowingNeuralGas(DIM, ["robot1", "noise"], params, random_state=0)
+    gng = GrowingNeuralGas(DIM, ["robot1", "noise"], params, random_state=0, kernel=kernel)
     i = 0
     while gng.n_nodes_ < max_nodes and i < 4 * max_nodes + len(stream):
         gng.partial_fit(stream[i % len(stream)], "robot1")
@@ -174,13 +176,18 @@ def main(argv: list[str] | None = None) -> int:
         mini_version = version("minigng")
     except ImportError:
         mini_version = None
-    ours_runs, floor_runs, mini_runs = [], [], []
+    GrowingNeuralGas(DIM, ["robot1", "noise"], params, random_state=0).partial_fit(stream[0], "robot1")  # load
+    ours_runs, ref_runs, floor_runs, mini_runs = [], [], [], []
     for _ in range(args.repeats):
         ours_runs.append(time_ours(stream, params))
+        ref_runs.append(time_ours(stream, params, kernel="numpy"))
         floor_runs.append(time_floor(stream, 50))
         if mini_version is not None:
             mini_runs.append(time_minigng(stream, params))
-    ours, nodes = min(ours_runs)
+    ours, nodes = min(r[:2] for r in ours_runs)
+    ref = min(r[0] for r in ref_runs)
+    a, b = ours_runs[0][2], ref_runs[0][2]
+    identical = all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("_rows", "_istate", "_fstate"))
     floor = min(floor_runs)
     mini = min(mini_runs) if mini_runs else None
 
@@ -189,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"  {'':<38} {'us/input':>9} {'inputs/s':>11}")
     print(row(f"memory.GrowingNeuralGas ({nodes} nodes)", ours))
+    print(row("  the same, kernel='numpy' (reference)", ref))
     if mini is not None:
         print(row(f"minigng {mini_version} MiniGNG", mini))
     else:
@@ -197,21 +205,25 @@ def main(argv: list[str] | None = None) -> int:
     print()
     if mini is not None:
         print(f"  speedup over minigng: {mini / ours:5.2f}x   (target >= 3x)")
-    print(f"  ours / floor:         {ours / floor:5.2f}x   (target <= 2x)")
+    print(f"  ours / floor:         {ours / floor:5.2f}x   (target <= 1.5x)")
+    print(f"  reference / floor:    {ref / floor:5.2f}x   (the numpy kernel: {ref / ours:.2f}x the compiled one's "
+          f"time; memories identical bit for bit: {identical})")
     print()
     print("cost per input as the memory grows (insert_every=1 so that it fills; other "
           "parameters the paper's):")
-    print(f"  {'max_nodes':>9} {'nodes':>6} {'us/input':>9} {'floor us':>9} {'ours/floor':>10}")
+    print(f"  {'max_nodes':>9} {'nodes':>6} {'us/input':>9} {'floor us':>9} {'ours/floor':>10} {'numpy us':>9}")
     for max_nodes in (50, 200, 1000):
         n_timed = 2000 if max_nodes <= 200 else 500
-        runs, floors = [], []
+        runs, floors, refs = [], [], []
         for _ in range(args.repeats):
             runs.append(time_full_memory(stream, max_nodes, n_timed))
+            refs.append(time_full_memory(stream, max_nodes, n_timed, kernel="numpy"))
             floors.append(time_floor(stream[:n_timed], max(runs[-1][1], 2)))
         per_input, reached = min(runs)
         floor_n = min(floors)
+        ref_n = min(refs)[0]
         print(f"  {max_nodes:>9} {reached:>6} {per_input * 1e6:9.1f} {floor_n * 1e6:9.1f} "
-              f"{per_input / floor_n:10.2f}")
+              f"{per_input / floor_n:10.2f} {ref_n * 1e6:9.1f}")
     return 0
 
 

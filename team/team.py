@@ -518,14 +518,16 @@ class Team:
         """Ask every living robot's memory for the best match of each query frame (n, 4800)."""
         return query_memories(self.living, frames)
 
-    def run(self, source, progress: bool = True, desc: str = "rounds") -> "Team":
+    def run(self, source, progress: bool = True, desc: str = "rounds", windows: bool = True) -> "Team":
         """Run ``config.rounds`` rounds, taking frames from ``source(round)``.
 
-        Without observers, on the paper's bus (no ``--comms``) and without digests, the
-        rounds between two broadcasts run robot by robot (:meth:`_run_window`): nothing
-        passes between robots there, so every memory gets the very inputs, in the very
-        order, of :meth:`step` round by round, and the memories are byte-identical; a
-        memory learns its inputs back to back while its rows are in the core's cache."""
+        With ``windows`` (the default), without observers, on the paper's bus (no
+        ``--comms``) and without digests, the rounds between two broadcasts run robot by
+        robot (:meth:`_run_window`): nothing passes between robots there, so every memory
+        gets the very inputs, in the very order, of :meth:`step` round by round, and the
+        memories, messages and fates are byte-identical; a memory learns its inputs back
+        to back while its rows are in the core's cache. ``windows=False`` runs every
+        round by :meth:`step`."""
         total = self.config.rounds
         bar = None
         if progress:  # tqdm only when shown: it creates a process-wide lock (a semaphore)
@@ -533,7 +535,7 @@ class Team:
                        mininterval=0.5)
         while self.round < total:
             start = self.round
-            stop = self._window_end(start, total)
+            stop = self._window_end(start, total) if windows else start + 1
             if stop - start > 1:
                 self._run_window([source(t) for t in range(start, stop)])
             else:
