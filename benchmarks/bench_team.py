@@ -16,7 +16,9 @@ best of ``--repeats``:
   each robot's in its order, with its memory's start nodes: the resulting memories are
   checked byte-identical to the team's), robot after robot;
 * the compute floor of those inputs: per input one GEMV of the robot's final 50 nodes
-  with cached squared norms and an argmin, in the same order.
+  with cached squared norms and an argmin, in the same order;
+* the GNG inputs inside a replay: a replay (windows, no observers) with every
+  ``partial_fit`` call timed, their sum.
 
 Targets (issue 13): the replay at most 1 s on one core (not counting the interpreter's
 start-up or the dataset's loading); one GNG input at most 1.5x the floor.
@@ -92,6 +94,23 @@ def time_floor(team: Team, inputs: dict) -> float:
     return time.perf_counter() - start
 
 
+def time_inputs_inside(config: TeamConfig, source) -> tuple[float, float]:
+    """A replay (windows, no observers) with each partial_fit call timed: (the calls' total, the replay's)."""
+    gc.collect()
+    team = Team(config)
+    spent = [0.0]
+    clock = time.perf_counter
+    for robot in team.robots:
+        def timed(x, provenance, fit=robot.memory.partial_fit):
+            t0 = clock()
+            fit(x, provenance)
+            spent[0] += clock() - t0
+        robot.memory.partial_fit = timed  # the instance's attribute: Robot.learn calls it
+    start = clock()
+    team.run(source, progress=False)
+    return spent[0], clock() - start
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("dataset", nargs="?", help="recorded dataset directory (default: out/bench-dataset)")
@@ -117,6 +136,7 @@ def main(argv=None) -> int:
     }
     best = dict.fromkeys(kinds, float("inf"))
     best_bare = best_floor = float("inf")
+    best_inside = (float("inf"), float("inf"))
     identical = True
     for _ in range(args.repeats):
         for name, (make, windows) in kinds.items():
@@ -131,6 +151,8 @@ def main(argv=None) -> int:
         identical &= all(np.array_equal(m._rows, r.memory._rows) and np.array_equal(m._istate, r.memory._istate)
                          for m, r in zip(memories, recorded.robots))
         best_floor = min(best_floor, time_floor(recorded, inputs))
+        inside = time_inputs_inside(config, source)
+        best_inside = min(best_inside, inside)
 
     t_team = best["replay (windows robot by robot)"]
     us = 1e6 / n_inputs
@@ -143,10 +165,13 @@ def main(argv=None) -> int:
         print(f"  {name:34} {t:6.2f} {t * us:9.1f} {t / best_floor:8.2f}")
     print(f"  {'bare GNGs, the same inputs':34} {best_bare:6.2f} {best_bare * us:9.1f} {best_bare / best_floor:8.2f}")
     print(f"  {'floor: GEMV + norms + argmin, 50':34} {best_floor:6.2f} {best_floor * us:9.1f} {1.0:8.2f}")
+    print(f"  {'partial_fit calls inside a replay':34} {best_inside[0]:6.2f} {best_inside[0] * us:9.1f} "
+          f"{best_inside[0] / best_floor:8.2f}   (each call timed; that replay took {best_inside[1]:.2f} s)")
     print()
     print(f"  replay: {t_team:.2f} s (target <= {REPLAY_TARGET_S:.0f} s); {rounds / t_team:,.0f} rounds/s")
     print(f"  replay per input / floor:     {t_team / best_floor:5.2f}x  (target <= {FLOOR_TARGET}x; the whole "
           f"replay, keyframes, clusters and messages included)")
+    print(f"  GNG input inside the replay / floor: {best_inside[0] / best_floor:5.2f}x  (target <= {FLOOR_TARGET}x)")
     print(f"  bare GNG per input / floor:   {best_bare / best_floor:5.2f}x  (target <= {FLOOR_TARGET}x)")
     print(f"  replay / bare GNGs:           {t_team / best_bare:5.2f}x  "
           f"({(t_team - best_bare) / rounds * 1e6:+.0f} us per round for the team's own work)")

@@ -42,7 +42,7 @@ import numpy as np
 from common.files import write_npz
 from common.frames import FRAME_SHAPE
 
-from . import kernel as _k
+from . import layout as _k
 from .memfile import MEMORY_FORMAT_VERSION, load_memory_arrays
 from .params import NOISE_SOURCE, START_DATA, GNGParams
 
@@ -54,7 +54,18 @@ __all__ = ["DEFAULT_KERNEL", "FRAME_SHAPE", "GrowingNeuralGas", "KERNELS", "NOIS
 #: numpy calls. They learn the same memories, up to the last bits of the GEMV's sums.
 KERNELS = ("numba", "numpy")
 DEFAULT_KERNEL = "numba"
-_fit_step = _k.fit_step
+_compiled = None  # memory.kernel, imported by the first memory with kernel="numba"
+_fit_step = None  # memory.kernel.fit_step, fetched once: partial_fit calls it for every input
+
+
+def _kernel():
+    """memory.kernel (numba imported, the compiled functions loaded from the cache)."""
+    global _compiled, _fit_step
+    if _compiled is None:
+        from . import kernel
+
+        _compiled, _fit_step = kernel, kernel.fit_step
+    return _compiled
 
 # FRAME_SHAPE (common.frames): (height, width) of the grey camera frames the memory
 # learns, the default image shape of its figures. The memory itself takes any ``dim``.
@@ -198,6 +209,8 @@ class GrowingNeuralGas:
             raise ValueError(f"kernel must be one of {', '.join(map(repr, KERNELS))}, got {kernel!r}")
         self.kernel = kernel
         self._compiled = kernel == "numba"
+        if self._compiled:
+            _kernel()
 
     def _allocate(self) -> None:
         """Check the hyper-parameters and allocate the (empty) state."""
@@ -679,7 +692,7 @@ class GrowingNeuralGas:
         if self._clusters_cache is not None and self._clusters_cache[0] == self.n_inputs_:
             return self._clusters_cache[1]
         if self._compiled and self._n_live:
-            order, bounds = _k.components(self._ages, self._slots())
+            order, bounds = _kernel().components(self._ages, self._slots())
             bounds = bounds.tolist()
             components = [order[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
             self._clusters_cache = (self.n_inputs_, components)
@@ -720,8 +733,8 @@ class GrowingNeuralGas:
             raise IndexError(f"cluster {c} does not exist: the memory has {len(clusters)}")
         slots = self._slots()[clusters[c]]
         if self._compiled:  # the same sums, row after row in slot order, compiled
-            vector = _k.row_mean(self._rows, slots, 0, self.dim)
-            prov = _k.row_mean(self._rows, slots, self.dim, self.dim + self._n_sources)
+            vector = _kernel().row_mean(self._rows, slots, 0, self.dim)
+            prov = _kernel().row_mean(self._rows, slots, self.dim, self.dim + self._n_sources)
         else:
             vector = self._w[slots].mean(axis=0, dtype=np.float64)
             prov = self._p[slots].mean(axis=0, dtype=np.float64)
@@ -747,7 +760,7 @@ class GrowingNeuralGas:
             x32 = np.ascontiguousarray(x, dtype=np.float32)
             if x32.shape != self._x_shape:
                 raise ValueError(f"x has shape {x32.shape}, expected ({self.dim},)")
-            slot = int(_k.winner_slot(x32, self._rows, self._buf, self._fstate))
+            slot = int(_kernel().winner_slot(x32, self._rows, self._buf, self._fstate))
             return int(np.searchsorted(self._slots(), slot)), self._p[slot].copy()
         (_, xv, _, _, _, w_all, dots, rank, half_sq, *_rest) = self._buffers
         xv[...] = np.asarray(x, dtype=np.float32)

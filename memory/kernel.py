@@ -16,67 +16,19 @@ What depends on numpy's own reductions (the provenance renormalisation every 32 
 the flush of every row every 1024) is left to the caller, which is told when by the
 returned flags.
 
-Compiled once per machine: ``cache=True`` keeps the machine code beside this file in
-``__pycache__``; where that directory cannot be written (a read-only install) numba uses
-its user-wide cache, and where neither is writable, ``NUMBA_CACHE_DIR`` is set to a
-directory in the system's temporary directory before numba is imported. Numba writes its
-cache files through a temporary file and a rename, so two processes compiling at once
-(pytest-xdist workers) do not corrupt it.
+Compiled once per machine (``cache=True``; where the cache goes: :mod:`common.jit`).
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
-from pathlib import Path
+import numpy as np
 
+from common.jit import njit, numba  # noqa: F401  (numba: for its config, e.g. the cache directory)
 
-def _writable(directory: Path) -> bool:
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=directory):
-            pass
-        return True
-    except OSError:
-        return False
-
-
-def _ensure_cache_dir() -> None:
-    """Give numba a writable cache directory if neither the in-tree nor the user-wide one is."""
-    given = os.environ.get("NUMBA_CACHE_DIR")
-    if given and _writable(Path(given)):
-        return
-    here = Path(__file__).resolve().parent / "__pycache__"
-    home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba"
-    if not given and (_writable(here) or _writable(home)):
-        return
-    os.environ["NUMBA_CACHE_DIR"] = str(Path(tempfile.gettempdir()) / f"robot-team-numba-{os.getuid()}")
-
-
-_ensure_cache_dir()
-
-import numba  # noqa: E402  (after the cache directory is settled: numba reads it on import)
-import numpy as np  # noqa: E402
-from numba import njit  # noqa: E402
-
-if os.environ.get("NUMBA_CACHE_DIR") and not numba.config.CACHE_DIR:  # numba imported before us
-    numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
-
-# Layout of the int64 state array (istate): a header, then live flags, wins, edge ages.
-I_INPUTS, I_SKIPPED, I_STEPS, I_PREV, I_LIVE_COUNT = 0, 1, 2, 3, 4
-I_DIM, I_MAX_AGE, I_INSERT_EVERY, I_MAX_NODES, I_SKIP = 5, 6, 7, 8, 9
-I_HEADER = 16
-# Layout of the float64 state array (fstate): a header, then half squared norms, errors.
-F_EPS_B, F_EPS_N, F_KEEP_ERROR, F_SKIP_DISTANCE, F_ALPHA = 0, 1, 2, 3, 4
-F_HEADER = 8
-
-#: Flags returned by fit_step.
-SKIPPED, TOPOLOGY, RENORMALISE, FLUSH_ALL, BAD_INPUT = 1, 2, 4, 8, 16
-
-RENORMALISE_EVERY = 32     # as memory.gng's _RENORMALISE_EVERY
-FLUSH_EVERY_WINS = 8       # as memory.gng's _FLUSH_EVERY_WINS
-FLUSH_ALL_EVERY = 1024     # as memory.gng's _FLUSH_ALL_EVERY
-FLUSH_BELOW = np.float32(1e-20)  # numpy compares float32 rows with float32(1e-20)
+from .layout import (BAD_INPUT, F_ALPHA, F_EPS_B, F_EPS_N, F_HEADER, F_KEEP_ERROR, F_SKIP_DISTANCE,  # noqa: F401
+                     FLUSH_ALL, FLUSH_ALL_EVERY, FLUSH_BELOW, FLUSH_EVERY_WINS, I_DIM, I_HEADER, I_INPUTS,
+                     I_INSERT_EVERY, I_LIVE_COUNT, I_MAX_AGE, I_MAX_NODES, I_PREV, I_SKIP, I_SKIPPED, I_STEPS,
+                     RENORMALISE, RENORMALISE_EVERY, SKIPPED, TOPOLOGY)
 
 
 @njit(cache=True, nogil=True)

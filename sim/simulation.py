@@ -42,9 +42,17 @@ def preprocess(rgb: np.ndarray) -> np.ndarray:
 
 
 def to_float(frames: np.ndarray) -> np.ndarray:
-    """uint8 grey frames -> float32 in [0, 1], flattened to 4800-d vectors for learning."""
+    """uint8 grey frames -> float32 in [0, 1], flattened to 4800-d vectors for learning:
+    ``float32(v) / float32(255)`` per pixel (for uint8, one compiled pass; the same values)."""
     frames = np.asarray(frames)
-    return (frames.reshape(*frames.shape[:-2], -1).astype(np.float32)) / np.float32(255.0)
+    shape = (*frames.shape[:-2], frames.shape[-2] * frames.shape[-1])
+    if frames.dtype == np.uint8:
+        out = np.empty(shape, dtype=np.float32)
+        from sim.convert import unit_scale  # compiled (numba), imported at the first call
+
+        unit_scale(np.ascontiguousarray(frames).reshape(-1), out.reshape(-1))
+        return out
+    return (frames.reshape(shape).astype(np.float32)) / np.float32(255.0)
 
 
 def simulation_streams(config: SimConfig) -> dict:

@@ -293,6 +293,17 @@ class Robot:
 
     def learn(self, frame) -> None:
         """Step 3 of Algorithm 2: own frame first, then the accepted keyframes."""
+        if not self.observers:  # the same inputs without the hooks' calls
+            fit = self.memory.partial_fit
+            if frame is not None:
+                fit(frame, self.name)
+            for msg in self.inbox:
+                if msg.sources != self.sources:
+                    raise ValueError(f"{self.name} got a keyframe over sources {msg.sources}, expected {self.sources}")
+                fit(msg.vector(), msg.provenance_vector())
+            self.received += len(self.inbox)
+            self.inbox = []
+            return
         if frame is not None:
             self._fit(frame, self.name, "own")  # all mass on the own source
         for msg in self.inbox:
