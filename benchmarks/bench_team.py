@@ -10,6 +10,8 @@ best of ``--repeats``:
   choice, broadcasts), rounds between broadcasts run robot by robot (the default);
 * the same replay round by round (``Team.run(windows=False)``), the baseline the
   windows are measured against; the memories are checked byte-identical;
+* the replay round by round with the numpy reference step (``kernel="numpy"``), the
+  baseline of the compiled step;
 * the replay with a no-op observer, and with the experiments' share trace and flow
   counters (both run round by round: observers see every round);
 * bare GNGs fed the very inputs the team's memories got (recorded once by an observer,
@@ -131,6 +133,7 @@ def main(argv=None) -> int:
     kinds = {
         "replay (windows robot by robot)": (lambda: [], True),
         "replay round by round": (lambda: [], False),
+        "round by round, numpy kernel": ("numpy", False),
         "a no-op observer": (lambda: [TeamObserver()], True),
         "share trace + foreign flows": (lambda: [ShareTrace(config), ForeignFlows(config)], True),
     }
@@ -140,7 +143,14 @@ def main(argv=None) -> int:
     identical = True
     for _ in range(args.repeats):
         for name, (make, windows) in kinds.items():
-            team = Team(config, observers=make())
+            if make == "numpy":  # the same team, its memories with the reference step
+                team = Team(config)
+                streams = config.streams()
+                for robot in team.robots:
+                    robot.memory = GrowingNeuralGas(dim=4800, sources=list(config.sources), params=config.gng,
+                                                    random_state=streams[robot.id][0], kernel="numpy")
+            else:
+                team = Team(config, observers=make())
             gc.collect()
             start = time.perf_counter()
             team.run(source, progress=False, windows=windows)
@@ -176,6 +186,9 @@ def main(argv=None) -> int:
     print(f"  replay / bare GNGs:           {t_team / best_bare:5.2f}x  "
           f"({(t_team - best_bare) / rounds * 1e6:+.0f} us per round for the team's own work)")
     print(f"  windows against round by round: {best['replay round by round'] / t_team:5.2f}x faster")
+    print(f"  compiled step against numpy, round by round: "
+          f"{best['round by round, numpy kernel'] / best['replay round by round']:5.2f}x faster; the replay "
+          f"against numpy round by round: {best['round by round, numpy kernel'] / t_team:5.2f}x faster")
     for name in ("a no-op observer", "share trace + foreign flows"):
         print(f"  {name:30s} {best[name] / best['replay round by round']:5.2f}x the replay round by round")
     return 0 if identical else 1

@@ -16,12 +16,18 @@ Storage, chosen for speed (the nearest-node search dominates; see benchmarks/):
   matrix-vector product: ``|w|^2 / 2 - w.x`` ranks nodes as ``|x - w|^2`` does; a free
   slot has +inf there and never wins. A moved node's norm is updated from the product
   already computed, without another pass over its row;
-* the graph is an adjacency dict per slot (``{neighbour slot: edge age}``), because the
-  winner has only a few edges and Python dict operations on them cost less than numpy
-  calls on tiny arrays;
-* errors are a float64 array per slot, -inf on free slots, so that ``argmax`` finds
-  the largest-error live node directly; they are decayed eagerly (one call on
-  max_nodes floats).
+* the graph is a matrix of edge ages between slots (int64, -1: no edge; max_nodes^2
+  values, 8 MB at 1000 nodes beside the rows' 19 MB), and errors are
+  a float64 array per slot, -inf on free slots, so that ``argmax`` finds the
+  largest-error live node directly; they are decayed eagerly (one pass over max_nodes
+  floats). The half norms and errors share one float64 array, the live flags, wins,
+  counters and edge ages one int64 array, so that the compiled step takes the whole
+  state in a few arguments;
+* two implementations of the step: ``kernel="numba"`` (the default) does each input in
+  one compiled call (:mod:`memory.kernel`), ``kernel="numpy"`` in numpy calls (the
+  reference). They do the same arithmetic in the same order; only the GEMV's sums may
+  differ in their last bits (another BLAS entry point). What the step leaves to Python in
+  either (the provenance renormalisation, the periodic flush of every row) is one code.
 
 Nothing random happens after construction, and ties (equal distances, equal errors)
 go to the lowest slot, so learning is deterministic.
@@ -54,6 +60,7 @@ __all__ = ["DEFAULT_KERNEL", "FRAME_SHAPE", "GrowingNeuralGas", "KERNELS", "NOIS
 #: numpy calls. They learn the same memories, up to the last bits of the GEMV's sums.
 KERNELS = ("numba", "numpy")
 DEFAULT_KERNEL = "numba"
+_FLOAT32, _STRIDE = np.dtype(np.float32), (4,)
 _compiled = None  # memory.kernel, imported by the first memory with kernel="numba"
 _fit_step = None  # memory.kernel.fit_step, fetched once: partial_fit calls it for every input
 
@@ -174,6 +181,10 @@ class GrowingNeuralGas:
             for the two start nodes (uniform [0, 1)); no randomness is used after
             construction, none at all with ``start="data"``. None draws fresh entropy
             (not reproducible).
+        kernel: ``"numba"`` (the default): each input in one compiled call
+            (:mod:`memory.kernel`; numba is imported by the first such memory);
+            ``"numpy"``: the reference, in numpy calls. The same memories (see the
+            module's docstring); the memory file does not depend on it.
 
     Learned attributes (copies, compacted to the z live nodes, indices 0..z-1):
         weights_: float32 [z, dim] reference vectors, in input units.
@@ -430,9 +441,11 @@ class GrowingNeuralGas:
         if x_arr.dtype.kind not in "biuf":
             raise ValueError(f"x must be real numbers, got dtype {x_arr.dtype}")
         if self._compiled and self._ready:  # one compiled call: memory.kernel.fit_step
-            if x_arr.dtype.char != "f" or not x_arr.flags.c_contiguous:
+            # The step is compiled for writable contiguous native float32 (anything else
+            # would compile another specialisation): other inputs are copied.
+            if x_arr.dtype is not _FLOAT32 or x_arr.strides != _STRIDE or not x_arr.flags.writeable:
                 with np.errstate(over="ignore", invalid="ignore"):  # inf is refused by the step
-                    x_arr = np.ascontiguousarray(x_arr, dtype=np.float32)
+                    x_arr = np.array(x_arr, dtype=np.float32)
             if q is not self._q_last:
                 self._q[:] = q
                 self._q_last = q

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from memory import GNGParams, GrowingNeuralGas
+from memory.gng import _kernel as gng_kernel
 from sim.simulation import to_float
 from team import sources as sources_module
 from team.sources import DatasetSource
@@ -113,7 +114,10 @@ def test_compiled_step_refuses_nan_and_changes_nothing(small_dataset):
     assert all(np.array_equal(a, b) for a, b in zip(before, (gng._rows, gng._istate, gng._fstate)))
     gng.partial_fit(np.full(9600, 0.5, dtype=np.float32)[::2], "robot2")  # strided float32: copied
     gng.partial_fit(np.linspace(0, 1, 9600)[::2], "robot2")  # float64, strided
-    assert gng.n_inputs_ == 3
+    gng.partial_fit(np.frombuffer(np.full(4800, 0.25, dtype=np.float32).tobytes(), dtype=np.float32), "robot3")
+    gng.partial_fit(np.full(4800, 0.75, dtype=">f4"), "robot3")  # read-only, big-endian: copied
+    assert gng.n_inputs_ == 5
+    assert {(not sig[0].mutable) or sig[0].layout != "C" for sig in gng_kernel().fit_step.signatures} == {False}
 
 
 def test_team_windows_of_rounds_give_the_memories_messages_and_fates_of_round_by_round(small_dataset):
@@ -138,6 +142,18 @@ def test_team_windows_of_rounds_give_the_memories_messages_and_fates_of_round_by
                     b.received, b.active, b.died_round, b.joined_round)
                 for key in ("_rows", "_istate", "_fstate"):
                     assert np.array_equal(getattr(a.memory, key), getattr(b.memory, key)), (a.name, key)
+
+
+def test_to_float_gives_float32_of_the_grey_level_over_255_for_every_level_and_shape():
+    levels = np.arange(256, dtype=np.uint8)
+    expected = levels.astype(np.float32) / np.float32(255.0)  # the definition, in numpy
+    for frames in (levels.reshape(16, 16), np.tile(levels.reshape(16, 16), (3, 1, 1)),
+                   np.tile(levels.reshape(16, 16), (2, 3, 1, 1))[:, :, ::2, ::-1]):  # a strided view too
+        out = to_float(frames)
+        assert out.dtype == np.float32 and out.shape == (*frames.shape[:-2], frames.shape[-2] * frames.shape[-1])
+        assert np.array_equal(out, frames.reshape(*frames.shape[:-2], -1).astype(np.float32) / np.float32(255.0))
+    assert np.array_equal(to_float(levels.reshape(16, 16)), expected)
+    assert np.array_equal(to_float(np.full((2, 2), 3.0)), np.full(4, np.float32(3.0) / np.float32(255.0)))
 
 
 def test_dataset_source_converts_blocks_as_frame_by_frame_and_never_overwrites(small_dataset, monkeypatch):
