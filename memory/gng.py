@@ -746,13 +746,14 @@ class GrowingNeuralGas:
             raise IndexError(f"cluster {c} does not exist: the memory has {len(clusters)}")
         slots = self._slots()[clusters[c]]
         if self._compiled:  # the same sums, row after row in slot order, compiled
-            vector = _kernel().row_mean(self._rows, slots, 0, self.dim)
-            prov = _kernel().row_mean(self._rows, slots, self.dim, self.dim + self._n_sources)
+            kernel = _kernel()
+            vector = kernel.row_mean_f32(self._rows, slots, 0, self.dim)
+            prov = kernel.row_mean(self._rows, slots, self.dim, self.dim + self._n_sources)
         else:
-            vector = self._w[slots].mean(axis=0, dtype=np.float64)
+            vector = self._w[slots].mean(axis=0, dtype=np.float64).astype(np.float32)
             prov = self._p[slots].mean(axis=0, dtype=np.float64)
         prov /= prov.sum()
-        return vector.astype(np.float32), prov.astype(np.float32)
+        return vector, prov.astype(np.float32)
 
     def winner(self, x: np.ndarray) -> tuple[int, np.ndarray]:
         """The node the next ``partial_fit(x)`` would move most (s1), and its provenance.

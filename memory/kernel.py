@@ -294,19 +294,38 @@ def components(ages, slots):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def row_sums(rows, slots, start, stop):  # pragma: no cover - compiled
+    """float64 sums of ``rows[slots, start:stop]`` over the slots, row after row in slot
+    order (as numpy's ``sum(axis=0, dtype=np.float64)`` adds them)."""
+    m = stop - start
+    out = np.empty(m, dtype=np.float64)
+    first = rows[slots[0], start:stop]
+    for k in range(m):
+        out[k] = np.float64(first[k])
+    for i in range(1, slots.shape[0]):
+        row = rows[slots[i], start:stop]
+        for k in range(m):
+            out[k] += np.float64(row[k])
+    return out
+
+
+@njit(cache=True, nogil=True)
 def row_mean(rows, slots, start, stop):  # pragma: no cover - compiled
-    """float64 mean of ``rows[slots, start:stop]`` over the slots, summed row after row
-    in slot order (as numpy's ``mean(axis=0, dtype=np.float64)`` does), then divided by
-    their count."""
-    m = slots.shape[0]
-    out = np.empty(stop - start, dtype=np.float64)
-    first = rows[slots[0]]
-    for k in range(stop - start):
-        out[k] = np.float64(first[start + k])
-    for i in range(1, m):
-        row = rows[slots[i]]
-        for k in range(stop - start):
-            out[k] += np.float64(row[start + k])
-    for k in range(stop - start):
-        out[k] = out[k] / m
+    """float64 mean of ``rows[slots, start:stop]`` over the slots (as numpy's
+    ``mean(axis=0, dtype=np.float64)``: the sums, then divided by the count)."""
+    out = row_sums(rows, slots, start, stop)
+    n = slots.shape[0]
+    for k in range(out.shape[0]):
+        out[k] = out[k] / n
+    return out
+
+
+@njit(cache=True, nogil=True)
+def row_mean_f32(rows, slots, start, stop):  # pragma: no cover - compiled
+    """row_mean rounded to float32 (as numpy's ``astype(np.float32)``)."""
+    sums = row_sums(rows, slots, start, stop)
+    n = slots.shape[0]
+    out = np.empty(sums.shape[0], dtype=np.float32)
+    for k in range(sums.shape[0]):
+        out[k] = np.float32(sums[k] / n)
     return out

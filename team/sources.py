@@ -22,9 +22,10 @@ class SourceError(InputError):
 
 #: DatasetSource converts frames to float32 a block of rounds at a time, every robot's
 #: block together taking about this many bytes (at least one round): each frame is
-#: converted once, in one numpy call per robot and block, and a 50-robot dataset is
-#: never held as float32 whole.
-CONVERT_BLOCK_BYTES = 16 << 20
+#: converted once, in one call per robot and block, and a 50-robot dataset is never held
+#: as float32 whole. (2 MiB: on this machine 16 MiB blocks cost 4x as much, in the page
+#: faults of each fresh block; 2500 rounds of 5 robots convert in 30 ms.)
+CONVERT_BLOCK_BYTES = 2 << 20
 
 
 class DatasetSource:

@@ -88,6 +88,10 @@ def test_the_kernels_are_bit_identical_on_this_machine_and_the_compiled_memory_f
     for x, q in stream[:300]:
         fast.partial_fit(x, q)
         ref.partial_fit(x, q)
+    assert len(fast.clusters()) > 1
+    for c in range(len(fast.clusters())):  # keyframes too: they are what the robots send
+        for a, b in zip(fast.keyframe(c), ref.keyframe(c)):
+            assert a.dtype == b.dtype == np.float32 and np.array_equal(a, b)
     fast.save(tmp_path / "fast.npz", own="robot1")
     ref.save(tmp_path / "ref.npz", own="robot1")
     assert (tmp_path / "fast.npz").read_bytes() == (tmp_path / "ref.npz").read_bytes()
