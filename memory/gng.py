@@ -61,6 +61,11 @@ __all__ = ["DEFAULT_KERNEL", "FRAME_SHAPE", "GrowingNeuralGas", "KERNELS", "NOIS
 KERNELS = ("numba", "numpy")
 DEFAULT_KERNEL = "numba"
 _FLOAT32, _STRIDE = np.dtype(np.float32), (4,)
+# Provenance tuples already checked (a keyframe message's, given to every recipient's
+# memory): id -> (the tuple, its length checked against, the float32 vector). The tuple is
+# held, so its id cannot be reused while it is here.
+_CHECKED: dict = {}
+_CHECKED_MAX = 256
 _compiled = None  # memory.kernel, imported by the first memory with kernel="numba"
 _fit_step = None  # memory.kernel.fit_step, fetched once: partial_fit calls it for every input
 
@@ -433,6 +438,16 @@ class GrowingNeuralGas:
         """
         if type(provenance) is str and provenance in self._one_hot:
             q = self._one_hot[provenance]  # the common case, a camera frame: no checks
+        elif type(provenance) is tuple:  # immutable: checked once for every memory it is given to
+            entry = _CHECKED.get(id(provenance))
+            if entry is None or entry[0] is not provenance or entry[1] != self._n_sources:
+                if len(_CHECKED) >= _CHECKED_MAX:
+                    _CHECKED.clear()
+                q = np.array(self._provenance_vector(provenance), dtype=np.float32)
+                q.flags.writeable = False
+                _CHECKED[id(provenance)] = (provenance, self._n_sources, q)  # holds it: its id stays its own
+            else:
+                q = entry[2]
         else:
             q = self._provenance_vector(provenance)
         x_arr = x if type(x) is np.ndarray else np.asarray(x)

@@ -300,7 +300,7 @@ class Robot:
             for msg in self.inbox:
                 if msg.sources != self.sources:
                     raise ValueError(f"{self.name} got a keyframe over sources {msg.sources}, expected {self.sources}")
-                fit(msg.vector(), msg.provenance_vector())
+                fit(msg.vector(), msg.provenance)  # a tuple: memories check it once (memory.gng)
             self.received += len(self.inbox)
             self.inbox = []
             return

@@ -124,6 +124,25 @@ def test_compiled_step_refuses_nan_and_changes_nothing(small_dataset):
     assert {(not sig[0].mutable) or sig[0].layout != "C" for sig in gng_kernel().fit_step.signatures} == {False}
 
 
+def test_a_provenance_tuple_is_checked_once_per_length_and_learns_as_its_vector(small_dataset):
+    frames = to_float(small_dataset.load(2)["frames"][:60])
+    q = tuple(np.random.default_rng(1).dirichlet(np.ones(4)).tolist())
+    a = GrowingNeuralGas(4800, SOURCES, random_state=0)
+    b = GrowingNeuralGas(4800, SOURCES, random_state=0, kernel="numpy")
+    for x in frames:
+        a.partial_fit(x, q)  # the same tuple object every time: checked once
+        b.partial_fit(x, np.asarray(q))
+    assert np.array_equal(a.provenance_, b.provenance_) and np.array_equal(a.weights_, b.weights_)
+    three = GrowingNeuralGas(4800, ("robot1", "robot2", "noise"), random_state=0)
+    for _ in range(2):  # the tuple checked for 4 sources is still refused by a memory of 3
+        with pytest.raises(ValueError, match=r"provenance has shape \(4,\), expected \(3,\)"):
+            three.partial_fit(frames[0], q)
+    bad = (0.5, 0.5, 0.5, -0.5)
+    for _ in range(2):  # a bad tuple is refused every time (never kept)
+        with pytest.raises(ValueError, match="negative component"):
+            a.partial_fit(frames[0], bad)
+
+
 def test_team_windows_of_rounds_give_the_memories_messages_and_fates_of_round_by_round(small_dataset):
     configs = [TeamConfig(team=(1, 2, 3, 4, 5), period=5, seed=0, rounds=200),
                TeamConfig(team=(1, 2, 3), period=7, seed=1, rounds=200, blind=True, events=((103, 2, "kill"),)),
