@@ -179,8 +179,8 @@ def main(argv=None) -> int:
           f"{best_inside[0] / best_floor:8.2f}   (each call timed; that replay took {best_inside[1]:.2f} s)")
     print()
     print(f"  replay: {t_team:.2f} s (target <= {REPLAY_TARGET_S:.0f} s); {rounds / t_team:,.0f} rounds/s")
-    print(f"  replay per input / floor:     {t_team / best_floor:5.2f}x  (target <= {FLOOR_TARGET}x; the whole "
-          f"replay, keyframes, clusters and messages included)")
+    print(f"  replay per input / floor:     {t_team / best_floor:5.2f}x  (the whole replay, keyframes, clusters "
+          f"and messages included: not the target's measure, the next line is)")
     print(f"  GNG input inside the replay / floor: {best_inside[0] / best_floor:5.2f}x  (target <= {FLOOR_TARGET}x)")
     print(f"  bare GNG per input / floor:   {best_bare / best_floor:5.2f}x  (target <= {FLOOR_TARGET}x)")
     print(f"  replay / bare GNGs:           {t_team / best_bare:5.2f}x  "
