@@ -36,6 +36,12 @@ class AreaSpec:
     shade_bgr: tuple[int, int, int]
     colour_bgr: tuple[int, int, int]
     sees: tuple[str, ...] = ()
+    kind: str = ""   # the Area class it is built from (its name on the five-area campus)
+    block: int = 0   # which translated copy of the five-area campus holds it (0: the first)
+
+    def __post_init__(self):
+        if not self.kind:
+            object.__setattr__(self, "kind", self.name)
 
 
 # In this order the campus builds its areas and attaches its robots (and each area draws
@@ -72,29 +78,98 @@ def _check_specs() -> None:
 
 _check_specs()
 
+# ------------------------------------------------------------------ a campus of N areas
+#
+# A campus of N areas (``robot-team dataset --areas N``) is the first N of an endless
+# sequence: block b (0, 1, ...) is a translated copy of the five areas above, its areas
+# named ``corridor_a``, ... for block 0 and ``corridor_a_<b+1>``, ... after it, robot
+# 5b + k patrolling the k-th. A robot's area, name and route depend on its id alone, never
+# on N (sim.campus has the blocks' layout; N = 5 is exactly the five-area campus).
+
+DEFAULT_AREAS = len(AREA_SPECS)  # the campus without --areas
+MAX_AREAS = 50                   # --areas N: N from 1 to this
+BLOCK_SIZE = len(AREA_SPECS)
+# Block b is the five-area campus moved by b times this (metres): south-east, so that its
+# corridor_b's north wall is the car park's south edge of block b - 1 (sim.campus).
+BLOCK_STEP = (20.0, -53.8)
+
+
+def area_count(n) -> int:
+    """``n`` (None: the default campus) as a number of areas, checked to be 1..MAX_AREAS."""
+    if n is None:
+        return DEFAULT_AREAS
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_AREAS:
+        raise ValueError(f"a campus has 1 to {MAX_AREAS} areas, got {n!r}")
+    return n
+
+
+def block_offset(block: int) -> tuple[float, float]:
+    return (BLOCK_STEP[0] * block, BLOCK_STEP[1] * block)
+
+
+def area_name(kind: str, block: int) -> str:
+    return kind if block == 0 else f"{kind}_{block + 1}"
+
+
+def _spec_of_robot(robot_id: int) -> AreaSpec:
+    block, k = divmod(robot_id - 1, BLOCK_SIZE)
+    base = AREA_SPECS[k]
+    if block == 0:
+        return base
+    dx, dy = block_offset(block)
+    return AreaSpec(area_name(base.kind, block), robot_id, (base.origin[0] + dx, base.origin[1] + dy), base.group,
+                    base.shade_bgr, base.colour_bgr, tuple(area_name(s, block) for s in base.sees),
+                    kind=base.kind, block=block)
+
+
+_ALL = tuple(_spec_of_robot(r) for r in range(1, MAX_AREAS + 1))
+_ALL_BY_NAME = {spec.name: spec for spec in _ALL}
+
+
+def area_specs(n=None) -> tuple[AreaSpec, ...]:
+    """The specs of a campus of ``n`` areas (None: the default five), robot ids 1..n."""
+    return _ALL[:area_count(n)]
+
+
+def robot_ids(n=None) -> tuple[int, ...]:
+    return tuple(range(1, area_count(n) + 1))
+
 
 def area_by_name(name: str) -> AreaSpec:
-    """The spec of area ``name``; KeyError naming the known areas otherwise."""
+    """The spec of area ``name`` (any of the MAX_AREAS); KeyError naming the areas otherwise."""
     try:
-        return _BY_NAME[name]
-    except KeyError:
-        raise KeyError(f"no area {name!r}: areas are {', '.join(_BY_NAME)}") from None
+        return _ALL_BY_NAME[name]
+    except (KeyError, TypeError):
+        raise KeyError(f"no area {name!r}: areas are {', '.join(_BY_NAME)} and, on a campus of more than "
+                       f"{DEFAULT_AREAS} areas, the same names with _2, _3, ... (up to {MAX_AREAS} areas)") from None
 
 
 def render_groups(name: str) -> tuple[int, ...]:
-    """The geom groups the camera in area ``name`` draws: its own, then those it sees into."""
+    """The geom groups the camera in area ``name`` draws on the five-area campus: its own,
+    then those it sees into (sim.simulation culls by area, for any N: :func:`sees`)."""
     spec = area_by_name(name)
     return (spec.group, *(area_by_name(n).group for n in spec.sees))
 
 
-def area_of_robot(robot_id: int) -> AreaSpec:
-    """The spec of the area robot ``robot_id`` patrols; KeyError naming the robots otherwise."""
+def area_of_robot(robot_id: int, n=None) -> AreaSpec:
+    """The spec of the area robot ``robot_id`` patrols on a campus of ``n`` areas (None: any
+    campus, robots 1..MAX_AREAS); KeyError naming the robots otherwise."""
+    limit = MAX_AREAS if n is None else area_count(n)
+    if isinstance(robot_id, bool) or not isinstance(robot_id, (int,)) and not hasattr(robot_id, "__index__"):
+        raise KeyError(f"no robot {robot_id!r}: robots are {robots_text(n)}")
     try:
-        return _BY_ROBOT[robot_id]
-    except (KeyError, TypeError):
-        raise KeyError(f"no robot {robot_id!r}: robots are {robots_text()}") from None
+        rid = int(robot_id)
+    except (TypeError, ValueError):
+        raise KeyError(f"no robot {robot_id!r}: robots are {robots_text(n)}") from None
+    if not 1 <= rid <= limit or rid != robot_id:
+        raise KeyError(f"no robot {robot_id!r}: robots are {robots_text(n)}")
+    return _ALL[rid - 1]
 
 
-def robots_text() -> str:
-    """'1-5 (1=corridor_a, 2=corridor_b, ...)', for messages."""
-    return f"{ROBOT_IDS[0]}-{ROBOT_IDS[-1]} ({', '.join(f'{s.robot}={s.name}' for s in AREA_SPECS)})"
+def robots_text(n=None) -> str:
+    """'1-5 (1=corridor_a, 2=corridor_b, ...)', for messages (a long campus: its range and kinds)."""
+    specs = area_specs(n) if n is not None else AREA_SPECS
+    if len(specs) <= DEFAULT_AREAS:
+        return f"{specs[0].robot}-{specs[-1].robot} ({', '.join(f'{s.robot}={s.name}' for s in specs)})"
+    return (f"1-{len(specs)} (1=corridor_a, 2=corridor_b, ..., 5=road, 6=corridor_a_2, ...: "
+            f"{len(specs)} areas)")

@@ -31,6 +31,19 @@ lights every area from the same side as it always did)::
 Area polygons are the ground each area holds, walls to the middle of a shared wall; they
 do not overlap, and two adjacent areas' polygons share the segment where they meet
 (``OPENINGS``). This module imports neither mujoco nor dm_control.
+
+**A campus of N areas** (``--areas N``, N up to 50; :func:`plan`): block b = 0, 1, ... is
+the five-area campus above moved by b times ``sim.areas.BLOCK_STEP`` (20 m east, 53.8 m
+south), its areas and buildings named with ``_<b+1>`` after the first block, and the
+campus is the first N areas of that sequence of blocks. Consecutive blocks are joined by a
+door: block b's corridor_b (the north wing of its building_1) lies with its outer north
+wall on the south edge of block b-1's car park, and its door at x = 11 (closed, like every
+door of the campus) opens onto that car park, so the adjacency graph is a chain of the
+blocks' own graphs, connected. On a campus of more than five areas corridor_b's polygon
+runs to that outer wall face (5.3 m, not 5.1 m, north of the wing's axis) in every block,
+so that it shares the door's segment with the car park's polygon; one lawn under the whole
+campus replaces the areas' own lawns (sim.world). A campus of fewer than five areas is the
+first N of the five, on the same plan.
 """
 
 from __future__ import annotations
@@ -106,16 +119,90 @@ LAWN_CENTRE = (35.0, -36.0)
 SHELL_AREA = "car_park"
 
 
-def campus_block() -> dict:
+# Block b's corridor_b door onto block b-1's car park: corridor_b's door at x = 11 (its
+# north wall, local frame), 0.9 m wide, on the wing's outer north wall (y = 5.3 on the plan).
+BLOCK_DOOR_X = (9.55, 10.45)   # x on the plan of block 0 (corridor_b's origin x is -1)
+BLOCK_DOOR_Y = 5.3
+BIG_CORRIDOR_B = _rect(-1.1, 29.1, 1.7, BLOCK_DOOR_Y)  # corridor_b on a campus of more than 5 areas
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The plan of a campus of ``n`` areas (world metres): what :func:`campus_block` writes."""
+
+    n: int
+    polygons: dict            # area name -> polygon
+    adjacent: tuple           # (a, b) pairs
+    openings: tuple           # Opening
+    buildings: tuple          # Building
+
+    def opening(self, a: str, b: str) -> Opening:
+        for o in self.openings:
+            if {o.a, o.b} == {a, b}:
+                return o
+        raise KeyError(f"no opening between {a} and {b}")
+
+
+def _moved(points, dx, dy):
+    return tuple((round(x + dx, 6), round(y + dy, 6)) for x, y in points)
+
+
+def blocks_of(n: int) -> int:
+    """The number of blocks (copies of the five-area campus) ``n`` areas occupy."""
+    from sim.areas import BLOCK_SIZE
+
+    return (n + BLOCK_SIZE - 1) // BLOCK_SIZE
+
+
+_PLANS: dict = {}
+
+
+def plan(n=None) -> Plan:
+    """The plan of a campus of ``n`` areas (None: the five-area campus, exactly the tables above)."""
+    from sim.areas import area_count, area_name, area_specs, block_offset
+
+    n = area_count(n)
+    if n in _PLANS:
+        return _PLANS[n]
+    specs = area_specs(n)
+    names = {s.name for s in specs}
+    polygons, adjacent, openings, buildings = {}, [], [], []
+    for b in range(blocks_of(n)):
+        dx, dy = block_offset(b)
+        for spec in specs:
+            if spec.block != b:
+                continue
+            poly = BIG_CORRIDOR_B if (n > 5 and spec.kind == "corridor_b") else AREA_POLYGONS[spec.kind]
+            polygons[spec.name] = _moved(poly, dx, dy)
+        for a, c in ADJACENT:
+            if area_name(a, b) in names and area_name(c, b) in names:
+                adjacent.append((area_name(a, b), area_name(c, b)))
+        for o in OPENINGS:
+            if area_name(o.a, b) in names and area_name(o.b, b) in names:
+                openings.append(Opening(area_name(o.a, b), area_name(o.b, b), o.kind, _moved(o.segment, dx, dy)))
+        if b > 0 and area_name("corridor_b", b) in names:
+            prev, here = area_name("car_park", b - 1), area_name("corridor_b", b)
+            adjacent.append((prev, here))
+            seg = ((BLOCK_DOOR_X[0], BLOCK_DOOR_Y), (BLOCK_DOOR_X[1], BLOCK_DOOR_Y))
+            openings.append(Opening(prev, here, "door", _moved(seg, dx, dy)))
+        buildings.extend(Building(area_name(bd.name, b), _moved(bd.polygon, dx, dy), bd.height) for bd in BUILDINGS)
+    if n == 5:  # the five-area campus is the tables above, as they always were
+        polygons, adjacent, openings, buildings = dict(AREA_POLYGONS), list(ADJACENT), list(OPENINGS), list(BUILDINGS)
+    result = _PLANS[n] = Plan(n, polygons, tuple(adjacent), tuple(openings), tuple(buildings))
+    return result
+
+
+def campus_block(n=None) -> dict:
     """The manifest's ``campus`` block: every area's polygon, the adjacent pairs, the
-    openings where they meet and the buildings (world metres)."""
+    openings where they meet and the buildings (world metres), of a campus of ``n`` areas."""
+    p = plan(n)
     return {
-        "areas": {name: {"polygon": [list(p) for p in poly]} for name, poly in AREA_POLYGONS.items()},
-        "adjacent": [list(pair) for pair in ADJACENT],
-        "openings": [{"areas": [o.a, o.b], "kind": o.kind, "segment": [list(p) for p in o.segment]}
-                     for o in OPENINGS],
-        "buildings": [{"name": b.name, "polygon": [list(p) for p in b.polygon], "height": b.height}
-                      for b in BUILDINGS],
+        "areas": {name: {"polygon": [list(q) for q in poly]} for name, poly in p.polygons.items()},
+        "adjacent": [list(pair) for pair in p.adjacent],
+        "openings": [{"areas": [o.a, o.b], "kind": o.kind, "segment": [list(q) for q in o.segment]}
+                     for o in p.openings],
+        "buildings": [{"name": b.name, "polygon": [list(q) for q in b.polygon], "height": b.height}
+                      for b in p.buildings],
     }
 
 

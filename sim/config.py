@@ -16,7 +16,7 @@ import numpy as np
 
 from common.errors import InputError
 from common.frames import FRAME_SHAPE
-from sim.areas import AREA_SPECS, ROBOT_IDS, robots_text
+from sim.areas import AREA_SPECS, DEFAULT_AREAS, MAX_AREAS, ROBOT_IDS, area_count, robots_text
 from sim.schema import OPTIONAL, dataclass_from_dict, is_int, is_number
 
 # Robot id -> the name of the area it patrols, derived from sim.areas.AREA_SPECS.
@@ -124,6 +124,21 @@ class SimConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     patrol: PatrolConfig = field(default_factory=PatrolConfig)
     laps: float | None = field(default=None, metadata=OPTIONAL)  # laps of each route per recording
+    # Areas of the campus (--areas N, sim.areas): None is the five-area campus, and is not written.
+    areas: int | None = field(default=None, metadata=OPTIONAL)
+
+    @property
+    def n_areas(self) -> int:
+        """The number of areas (and robots, all driving) of this recording's campus."""
+        try:
+            return area_count(self.areas)
+        except ValueError:
+            raise ConfigError(areas_message(self.areas), key="areas") from None
+
+    @property
+    def robot_ids(self) -> tuple[int, ...]:
+        """Every robot of the campus (all drive, whichever are recorded)."""
+        return tuple(range(1, self.n_areas + 1))
 
     def validate(self) -> None:
         if not is_int(self.seed) or self.seed < 0:
@@ -136,9 +151,13 @@ class SimConfig:
             raise ConfigError("no robots selected: pass e.g. --robots 1,2,3", key="robots")
         if not isinstance(self.robots, (tuple, list)) or not all(is_int(r) for r in self.robots):
             raise ConfigError(f"--robots must be robot ids (whole numbers), got {self.robots!r}", key="robots")
-        unknown = [r for r in self.robots if r not in ROBOT_AREAS]
+        n = self.n_areas
+        unknown = [r for r in self.robots if not 1 <= r <= n]
         if unknown:
-            raise ConfigError(f"unknown robot {unknown[0]!r} in --robots: robots are {robots_text()}", key="robots")
+            raise ConfigError(f"unknown robot {unknown[0]!r} in --robots: robots are "
+                              f"{robots_text(None if self.areas is None else n)}"
+                              + ("" if n >= MAX_AREAS else f" (a campus of more areas: --areas N, up to {MAX_AREAS})"),
+                              key="robots")
         if len(set(self.robots)) != len(self.robots):
             twice = next(r for r in self.robots if list(self.robots).count(r) > 1)
             raise ConfigError(f"robot {twice} is listed twice in --robots {','.join(map(str, self.robots))}: "
@@ -186,6 +205,8 @@ class SimConfig:
         d = dataclasses.asdict(self)
         d["robots"] = list(self.robots)
         d["patrol"]["pause_range"] = list(self.patrol.pause_range)
+        if self.areas is None:
+            del d["areas"]
         if self.laps is None:
             del d["laps"]
         else:
@@ -199,6 +220,23 @@ class SimConfig:
         :class:`common.errors.SchemaError` names the dotted key (``config.camera.widht``).
         Ranges are :meth:`validate`'s."""
         return dataclass_from_dict(cls, d, where)
+
+
+def areas_message(value) -> str:
+    return (f"--areas must be a whole number of areas from 1 to {MAX_AREAS} (default {DEFAULT_AREAS}), "
+            f"got {value!r}")
+
+
+def parse_areas(text) -> int | None:
+    """``--areas N`` as a config's ``areas``: N = 5 is the default campus (None), so that
+    ``--areas 5`` records exactly the dataset that no --areas does."""
+    try:
+        n = int(str(text).strip())
+    except ValueError:
+        raise ConfigError(areas_message(text), key="areas") from None
+    if not 1 <= n <= MAX_AREAS:
+        raise ConfigError(areas_message(n), key="areas")
+    return None if n == DEFAULT_AREAS else n
 
 
 def parse_size(text: str) -> tuple:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sim.areas import ROBOT_IDS, area_of_robot, render_groups
+from sim.areas import HIDDEN_GROUP, area_by_name, area_of_robot
 from sim.config import PREPROCESSED_SHAPE, ConfigError, SimConfig
 from sim.gl import renderer_string, setup_gl
 from sim.patrol import PurePursuit, Route, max_schedule_speed, top_speed
@@ -48,10 +48,11 @@ def to_float(frames: np.ndarray) -> np.ndarray:
 
 
 def simulation_streams(config: SimConfig) -> dict:
-    """The generators of a run: 'campus' and one per robot id (1-5, whether simulated or not)."""
-    children = config.seed_sequence().spawn(1 + len(ROBOT_IDS))  # ROBOT_IDS are 1..n (sim.areas)
+    """The generators of a run: 'campus' and one per robot id (1..N, whether filmed or not;
+    a robot's stream is the same child of the seed whatever N)."""
+    children = config.seed_sequence().spawn(1 + config.n_areas)
     streams = {"campus": np.random.default_rng(children[0])}
-    for robot_id in ROBOT_IDS:
+    for robot_id in config.robot_ids:
         streams[robot_id] = np.random.default_rng(children[robot_id])
     return streams
 
@@ -65,7 +66,7 @@ def _floor_digits(x: float, digits: int = 3) -> float:
 
 
 def lap_speeds(config: SimConfig) -> dict | None:
-    """Per robot id (all five drive), the schedule speed in m/s along its route that drives
+    """Per robot id (all N drive), the schedule speed in m/s along its route that drives
     ``config.laps`` laps of it in ``config.duration`` seconds; None when ``laps`` is unset.
 
     Raises :class:`sim.config.ConfigError` (one line naming ``--laps`` and the largest value
@@ -78,7 +79,7 @@ def lap_speeds(config: SimConfig) -> dict | None:
     from sim.world import Robot, patrol_route
 
     limit = max_schedule_speed(Robot.wheel_radius, Robot.max_wheel_speed)
-    lengths = {rid: Route(patrol_route(rid)).length for rid in ROBOT_IDS}
+    lengths = {rid: Route(patrol_route(rid)).length for rid in config.robot_ids}
     speeds = {rid: config.laps * length / config.duration for rid, length in lengths.items()}
     worst = max(speeds, key=speeds.get)
     if speeds[worst] > limit:
@@ -128,7 +129,7 @@ class CampusSim:
         self.model = self.campus.compile()
         self.data = mujoco.MjData(self.model)
         self.robot_ids = tuple(config.robots)       # recorded
-        self.driven_ids = ROBOT_IDS                 # all five drive, see Campus
+        self.driven_ids = config.robot_ids          # all N drive, see Campus
         self._qpos = {}
         self._chassis = {}
         self._act = {}
@@ -154,15 +155,18 @@ class CampusSim:
         if self.render_ids:
             cam = config.camera
             self.renderer = mujoco.Renderer(self.model, cam.height, cam.width)
-            # One scene option per robot: its camera draws its own area's group and those of
-            # the neighbours it sees into (sim.areas.render_groups), the rest being hidden.
-            self.scene_options = {}
+            # Culling, for any number of areas: each camera's geoms to draw (camera_geoms),
+            # written into model.geom_group just before its scene is made (group 0 drawn,
+            # HIDDEN_GROUP not; physics never reads geom_group), then put back.
+            self.scene_option = mujoco.MjvOption()
+            self.scene_option.geomgroup[:] = 0
+            self.scene_option.geomgroup[0] = 1
+            self._groups = np.array(self.model.geom_group, copy=True)
+            owners = geom_owners(self.model)
+            self.draw_groups = {}
             for rid in self.render_ids:
-                opt = mujoco.MjvOption()
-                opt.geomgroup[:] = 0
-                for group in render_groups(area_of_robot(rid).name):
-                    opt.geomgroup[group] = 1
-                self.scene_options[rid] = opt
+                drawn = camera_geoms(self.model, self.data, owners, rid, self.campus.route(rid))
+                self.draw_groups[rid] = np.where(drawn, 0, HIDDEN_GROUP).astype(self._groups.dtype)
             self.renderer_name = renderer_string()
         self.tick = 0
         self._control_every = max(1, int(round(1.0 / (config.patrol.control_hz * config.timestep))))
@@ -201,7 +205,11 @@ class CampusSim:
         for rid in self.robot_ids:
             rgb = None
             if rid in self.render_ids:
-                self.renderer.update_scene(self.data, camera=f"robot{rid}/eye", scene_option=self.scene_options[rid])
+                self.model.geom_group[:] = self.draw_groups[rid]
+                try:
+                    self.renderer.update_scene(self.data, camera=f"robot{rid}/eye", scene_option=self.scene_option)
+                finally:
+                    self.model.geom_group[:] = self._groups
                 rgb = self.renderer.render().copy()
             frames.append(Frame(rid, area_of_robot(rid).name, self.time, self.pose(rid), rgb))
         return frames
@@ -233,3 +241,107 @@ class CampusSim:
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
+
+
+# ------------------------------------------------------------------ culling
+
+# The kinds of area whose cameras see far (over hedges, past gates): they draw, besides their
+# own block's areas that they see into (AreaSpec.sees), the outdoor exteriors of the other
+# blocks (their car parks, roads and shells, and the robots in them) within the far clip plane.
+FAR_SEEING = ("car_park", "road")
+# The kinds whose cameras draw the campus lawn (outdoors), on a campus of more than five areas.
+OUTDOOR = ("passageway", "car_park", "road")
+ROUTE_MARGIN = 5.0  # metres about a route that a camera may stray (the route checks allow far less)
+
+
+def geom_owners(model) -> list:
+    """Per geom, the area it belongs to (a robot's: its area's; a block's shells: its car
+    park's), "lawn" for the campus lawn and None for the invisible collision plane."""
+    import mujoco
+
+    from sim.campus import SHELL_AREA
+    from sim.world import shells_name
+
+    shells = {shells_name(b): b for b in range(100)}
+    owners = []
+    for g in range(model.ngeom):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+        prefix = name.split("/", 1)[0] if "/" in name else ""
+        if prefix.startswith("robot") and prefix[5:].isdigit():
+            owners.append(area_of_robot(int(prefix[5:])).name)
+        elif prefix in shells:
+            owners.append(("shells", shells[prefix]))
+        elif prefix:
+            owners.append(prefix)
+        else:
+            owners.append("lawn" if name == "lawn" else None)
+    return owners
+
+
+def robot_geoms(model) -> np.ndarray:
+    """Per geom, whether it is part of a robot (named ``robot<i>/...``)."""
+    import mujoco
+
+    names = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(model.ngeom))
+    return np.array([n.startswith("robot") and n[5:].split("/", 1)[0].isdigit() and "/" in n for n in names])
+
+
+def camera_geoms(model, data, owners: list, robot_id: int, route) -> np.ndarray:
+    """Which geoms robot ``robot_id``'s camera draws (bool per geom): a culled picture that
+    equals the picture of every area (tests/test_campus_plan.py, tests/test_areas.py).
+
+    - its own area's and those of the areas of its block it sees into (``AreaSpec.sees``:
+      the car park and the road each other's), and its block's shells for those two: walls,
+      ceilings and closed doors hide the rest of its block (the five-area campus's rule);
+    - for a car park or road camera, every geom of another block's car park, road or shells
+      (the exteriors that a camera outside can see: the buildings' shells close off the
+      corridors and passageways) that comes within the far clip plane of some point within
+      ``ROUTE_MARGIN`` of its route (geoms beyond it draw no pixel), and the robots of those
+      areas when their area has a geom drawn (a robot stands on its floor, whose bounding
+      sphere holds it);
+    - the campus lawn (more than five areas) for every outdoor camera.
+    """
+    spec = area_of_robot(robot_id)
+    own = {spec.name, *spec.sees}
+    far = spec.kind in FAR_SEEING
+    zfar = float(model.vis.map.zfar * model.stat.extent)
+    route = np.asarray(route, dtype=np.float64)
+    lo = np.array([*(route.min(axis=0) - ROUTE_MARGIN), 0.0])
+    hi = np.array([*(route.max(axis=0) + ROUTE_MARGIN), 2.0])
+    centre, half = (lo + hi) / 2, (hi - lo) / 2
+    robot_geom = robot_geoms(model)
+    drawn = np.zeros(model.ngeom, dtype=bool)
+    areas_in_range = set()
+    for g, owner in enumerate(owners):
+        if owner is None:
+            continue
+        if owner == "lawn":
+            drawn[g] = spec.kind in OUTDOOR
+            continue
+        if isinstance(owner, tuple):  # a block's shells: its car park's
+            block = owner[1]
+            owner_spec = None
+            same_block = block == spec.block
+            outdoor = True
+        else:
+            owner_spec = area_by_name(owner)
+            same_block = owner_spec.block == spec.block
+            outdoor = owner_spec.kind in FAR_SEEING
+        if same_block:
+            if owner_spec is None:
+                drawn[g] = far  # the block's shells: the car park's group on the five-area campus
+            else:
+                drawn[g] = owner in own
+            continue
+        if not (far and outdoor) or robot_geom[g]:
+            continue
+        gap = np.linalg.norm(np.maximum(0.0, np.abs(data.geom_xpos[g] - centre) - half)) - model.geom_rbound[g]
+        if gap <= zfar:
+            drawn[g] = True
+            if owner_spec is not None:
+                areas_in_range.add(owner)
+    if far:
+        for g, owner in enumerate(owners):
+            if robot_geom[g] and isinstance(owner, str) and owner in areas_in_range:
+                drawn[g] = True
+    return drawn

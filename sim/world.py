@@ -23,8 +23,9 @@ import math
 import numpy as np
 from dm_control import mjcf
 
-from sim.areas import AREA_SPECS, HIDDEN_GROUP, area_by_name, area_of_robot
-from sim.campus import LAWN_CENTRE, OPENINGS, SHELL_AREA
+from sim.areas import AREA_SPECS, HIDDEN_GROUP, AreaSpec, area_by_name, area_name, area_of_robot, area_specs, \
+    block_offset
+from sim.campus import BLOCK_DOOR_X, BLOCK_DOOR_Y, LAWN_CENTRE, OPENINGS, SHELL_AREA, blocks_of, plan
 from sim.config import CameraConfig, SimConfig
 from sim.textures import texture_path
 
@@ -150,31 +151,52 @@ class Area:
                                 f"{AREA_CLASSES[cls.name].__name__} and {cls.__name__}")
             AREA_CLASSES[cls.name] = cls
 
-    def __init__(self, rng: np.random.Generator):
-        self.mjcf_model = mjcf.RootElement(model=self.name)
+    def __init__(self, rng: np.random.Generator, spec: AreaSpec | None = None, n_areas: int = 5):
+        # ``spec``: which copy of this kind (sim.areas; default the five-area campus's);
+        # ``n_areas``: the campus's size (more than five: one campus lawn, no lawn per area).
+        self.spec = spec or area_by_name(self.name)
+        self.n_areas = n_areas
+        self.rng = rng
+        self.mjcf_model = mjcf.RootElement(model=self.spec.name)
         self.route = self.make_route()
         self.build(self.mjcf_model.worldbody, rng)
-        if self.lawn:
+        if self.lawn and n_areas <= 5:
             # Grass to the horizon around every outdoor area (seen beyond its edges). Every
             # area's lawn is the same box in the same place (LAWN_CENTRE), so lawns drawn
             # together (the car park's and the road's) are one picture, never a z-fight.
             lawn = _texture(self.mjcf_model, "grass", repeat=(0.25, 0.25), uniform=True, material="lawn")
             cx, cy = self.local(LAWN_CENTRE)
             _box(self.mjcf_model.worldbody, "lawn", (cx, cy, -0.03), (150, 150, 0.01), lawn)
-        set_group(self.mjcf_model, area_by_name(self.name).group)
+        set_group(self.mjcf_model, self.spec.group)
 
-    @classmethod
-    def local(cls, xy) -> np.ndarray:
+    def local(self, xy) -> np.ndarray:
         """World (campus) point(s) ``xy`` in this area's own frame."""
-        return np.asarray(xy, dtype=np.float64) - np.asarray(area_by_name(cls.name).origin)
+        return np.asarray(xy, dtype=np.float64) - np.asarray(self.spec.origin)
 
-    @classmethod
-    def opening_to(cls, other: str):
-        """The sim.campus Opening between this area and ``other``."""
-        for o in OPENINGS:
-            if {o.a, o.b} == {cls.name, other}:
-                return o
-        raise KeyError(f"no opening between {cls.name} and {other}")
+    def opening_to(self, other_kind: str):
+        """The sim.campus Opening between this area and its block's area of kind ``other_kind``."""
+        dx, dy = block_offset(self.spec.block)
+        for o in OPENINGS:  # the five-area campus's, moved to this area's block
+            if {o.a, o.b} == {self.name, other_kind}:
+                return o.__class__(o.a, o.b, o.kind, tuple((x + dx, y + dy) for x, y in o.segment))
+        raise KeyError(f"no opening between {self.name} and {other_kind}")
+
+    @property
+    def varied(self) -> bool:
+        """Whether this copy varies from the five-area campus's (every block after the first)."""
+        return self.spec.block > 0
+
+    def vary(self, x: float, amount: float) -> float:
+        """``x`` moved by up to ``amount`` (seeded) in a varied copy; ``x`` itself otherwise."""
+        return float(x + self.rng.uniform(-amount, amount)) if self.varied else x
+
+    def shade(self, value: float, amount: float = 0.25) -> float:
+        """A light's emission scaled by 1 +- ``amount`` (seeded) in a varied copy."""
+        return float(value * (1.0 + self.rng.uniform(-amount, amount))) if self.varied else value
+
+    def pick(self, first: str, *others: str) -> str:
+        """A texture: ``first`` on the five-area campus, one of all of them (seeded) in a varied copy."""
+        return first if not self.varied else (first, *others)[int(self.rng.integers(1 + len(others)))]
 
     @property
     def bounds(self):
@@ -210,7 +232,7 @@ class Corridor(Area):
         for side, y in (("left", W / 2 + 0.05), ("right", -W / 2 - 0.05)):
             _box(body, f"wall_{side}", (L / 2, y, H / 2), (L / 2 + 0.1, 0.05, H / 2), wall)
         panel = self.mjcf_model.asset.add("material", name="ceiling_light", rgba=[1, 1, 0.95, 1],
-                                          emission=light_emission)
+                                          emission=self.shade(light_emission))
         for i, x in enumerate(np.arange(1.5, L, 3.0)):
             _box(body, f"light_{i}", (x, 0, H - 0.01), (0.6, 0.3, 0.01), panel)
 
@@ -238,7 +260,7 @@ class CorridorA(Corridor):
         m = self.mjcf_model
         floor = _texture(m, "tiles", repeat=(0.5, 0.5), uniform=True)
         wall = _texture(m, "plaster", repeat=(0.4, 1), uniform=False)
-        door = _texture(m, "door_a")
+        door = _texture(m, self.pick("door_a", "door_b"))
         board = _texture(m, "notice_board")
         window = _texture(m, "window", emission=0.9)
         self.shell(body, floor, wall, ceiling_rgba=[0.85, 0.85, 0.85, 1], light_emission=0.8)
@@ -246,7 +268,7 @@ class CorridorA(Corridor):
         for i, x in enumerate((4.0, 9.0, 14.0, 19.0, 24.0)):
             self.door(body, f"door_{i}", x, "left" if i % 2 == 0 else "right", door)
         for i, (x, side) in enumerate(((6.5, 1), (11.5, -1), (16.5, 1), (21.5, -1), (26.0, -1))):
-            _box(body, f"board_{i}", (x, side * (W / 2 - 0.02), 1.4), (0.7, 0.02, 0.5), board)
+            _box(body, f"board_{i}", (self.vary(x, 0.6), side * (W / 2 - 0.02), 1.4), (0.7, 0.02, 0.5), board)
         # Windows fill the far end; the near end is a dark double door.
         _box(body, "end_window", (L - 0.01, 0, 1.4), (0.02, W / 2 - 0.1, 1.1), window)
         # The wall round the window (the building's east wall): the corridor is closed all round.
@@ -268,7 +290,7 @@ class CorridorB(Corridor):
         m = self.mjcf_model
         floor = _texture(m, "carpet", repeat=(1.0, 1.0), uniform=True)
         wall = _texture(m, "panels", repeat=(0.5, 1), uniform=False)
-        door = _texture(m, "door_b")
+        door = _texture(m, self.pick("door_b", "door_a"))
         poster = _texture(m, "poster")
         vending = _texture(m, "vending", emission=0.6)
         leaves = _texture(m, "foliage", repeat=(2, 2), uniform=True)
@@ -277,9 +299,9 @@ class CorridorB(Corridor):
         for i, x in enumerate((5.0, 11.0, 17.0, 23.0)):
             self.door(body, f"door_{i}", x, "right" if i % 2 == 0 else "left", door, width=0.9)
         for i, (x, side) in enumerate(((3.0, 1), (8.0, -1), (14.0, 1), (20.0, -1), (26.0, 1))):
-            _box(body, f"poster_{i}", (x, side * (W / 2 - 0.02), 1.3), (0.35, 0.02, 0.48), poster)
+            _box(body, f"poster_{i}", (self.vary(x, 0.6), side * (W / 2 - 0.02), 1.3), (0.35, 0.02, 0.48), poster)
         for i, (x, side) in enumerate(((7.0, 1), (15.5, -1), (25.0, -1))):
-            y = side * (W / 2 - 0.3)
+            x, y = self.vary(x, 1.0), side * (W / 2 - 0.3)
             _cylinder(body, f"pot_{i}", (x, y, 0.2), 0.2, 0.2, rgba=[0.15, 0.15, 0.15, 1])
             _sphere(body, f"plant_{i}", (x, y, 0.75), 0.4, leaves)
         _box(body, "vending", (12.5, W / 2 - 0.4, 0.9), (0.45, 0.38, 0.9), vending)
@@ -313,6 +335,7 @@ class Passageway(Area):
         _box(body, "facade_far", (L + 4, 0, 5.0), (0.5, W / 2 + 3, 5.0), facade)
         _box(body, "facade_near", (-4, 0, 4.0), (0.5, W / 2 + 3, 4.0), facade)
         for i, x in enumerate((6.0, 18.0, 30.0)):
+            x = self.vary(x, 1.5)
             _cylinder(body, f"bin_{i}", (x, W / 2 - 0.5, 0.5), 0.35, 0.5, rgba=[0.1, 0.25, 0.12, 1])
             _box(body, f"bin_lid_{i}", (x, W / 2 - 0.5, 1.02), (0.38, 0.38, 0.03), rgba=[0.05, 0.05, 0.05, 1])
         for rack, x0 in enumerate((10.0, 24.0)):
@@ -322,7 +345,7 @@ class Passageway(Area):
                 for k, dy in enumerate((-0.35, 0.35)):
                     _box(body, f"rack_{rack}_{j}_{k}", (x, y + dy, 0.4), (0.025, 0.025, 0.4), rgba=[0.75, 0.75, 0.78, 1])
                 _box(body, f"rack_{rack}_{j}_top", (x, y, 0.8), (0.025, 0.38, 0.025), rgba=[0.75, 0.75, 0.78, 1])
-        lamp = m.asset.add("material", name="lamp", rgba=[0.95, 0.95, 0.8, 1], emission=0.6)
+        lamp = m.asset.add("material", name="lamp", rgba=[0.95, 0.95, 0.8, 1], emission=self.shade(0.6))
         for i, x in enumerate(np.arange(4.0, L, 8.0)):
             side = 1 if i % 2 == 0 else -1
             y = side * (W / 2 - 0.3)
@@ -410,6 +433,7 @@ class Road(Area):
         for i, x in enumerate(np.arange(1.0, L, 3.0)):
             _box(body, f"centre_dash_{i}", (x, 0, 0.002), (0.75, 0.07, 0.002), rgba=white)
         for i, (x, s) in enumerate(((12.0, -1), (27.0, 1), (40.0, -1))):
+            x = self.vary(x, 2.0)
             _cylinder(body, f"sign_post_{i}", (x, s * 3.9, 1.0), 0.04, 1.0, rgba=[0.5, 0.5, 0.5, 1])
             _box(body, f"sign_{i}", (x, s * 3.9, 2.1), (0.03, 0.4, 0.4), sign, euler=[0, 0, 0])
         # Barrier at the car-park end: a red-and-white striped arm across the road.
@@ -432,9 +456,10 @@ def area_class(name: str) -> type:
 
 def patrol_route(robot_id: int) -> np.ndarray:
     """Robot ``robot_id``'s closed route on the campus (its area's route, in the campus
-    frame): the same points as ``Campus.route``, without building a campus."""
+    frame): the same points as ``Campus.route``, without building a campus. A robot's route
+    depends on its id alone (sim.areas), whatever the campus's size."""
     spec = area_of_robot(robot_id)
-    return np.asarray(area_class(spec.name).make_route(), dtype=np.float64) + np.asarray(spec.origin)
+    return np.asarray(area_class(spec.kind).make_route(), dtype=np.float64) + np.asarray(spec.origin)
 
 
 # --------------------------------------------------------------------------- campus
@@ -446,14 +471,16 @@ def _slab(body, name, x0, x1, y0, y1, z0, z1, material=None, rgba=None):
          material, rgba=rgba)
 
 
-def build_shells() -> mjcf.RootElement:
+def build_shells(block: int = 0) -> mjcf.RootElement:
     """The buildings' outer walls as the car park and road cameras see them (campus frame,
     sim.campus.BUILDINGS): building_1's and building_2's brick, the passageway's end
     buildings' facades behind (never in front of) the passageway's own facade walls, or the
     very same box as the passageway's far facade, so that no two different surfaces lie in
     one place when several groups are drawn."""
-    m = mjcf.RootElement(model="shells")
-    body = m.worldbody
+    m = mjcf.RootElement(model=shells_name(block))
+    # Block b's shells are block 0's moved by sim.areas.block_offset(b): one frame for them all.
+    frame = m.worldbody.add("body", name="block", pos=[*block_offset(block), 0.0]) if block else None
+    body = frame if frame is not None else m.worldbody
     brick = _texture(m, "brick", repeat=(0.5, 0.5), uniform=True)
     facade = _texture(m, "facade", repeat=(0.1, 0.1), uniform=True)
     # building_1 (the corridors): roof and the walls not shared with the passageway.
@@ -480,8 +507,16 @@ def build_shells() -> mjcf.RootElement:
     # building_west: its east face is the passageway's near facade (x -9.5 to -8.5).
     _slab(body, "building_west", -16.0, -9.5, -15.1, -1.0, 0.0, 8.0, facade)
     _slab(body, "building_west_south", -9.5, -8.5, -15.1, -15.0, 0.0, 8.0, facade)
+    if block > 0:  # the door of corridor_b's north wall onto the previous block's car park (sim.campus)
+        (x0, x1), y = BLOCK_DOOR_X, BLOCK_DOOR_Y
+        _slab(body, "door_car_park", x0, x1, y, y + 0.06, 0.0, 2.1, rgba=[0.22, 0.17, 0.12, 1])
     set_group(m, area_by_name(SHELL_AREA).group)
     return m
+
+
+def shells_name(block: int) -> str:
+    """The model name (and geom-name prefix) of block ``block``'s shells."""
+    return "shells" if block == 0 else f"shells_{block + 1}"
 
 
 
@@ -526,24 +561,38 @@ class Campus:
         m.worldbody.add("geom", name="ground", type="plane", size=[200, 200, 0.1], group=HIDDEN_GROUP,
                         rgba=[0, 0, 0, 0], friction=[1.0, 0.01, 0.001])
 
+        self.n_areas = config.n_areas
+        self.specs = area_specs(self.n_areas)
         self.areas = {}
-        for spec in AREA_SPECS:
+        for spec in self.specs:
             # Each area draws from its own stream, so one area's randomness never shifts another's.
-            area = area_class(spec.name)(np.random.default_rng(rng.integers(2**63)))
+            area = area_class(spec.kind)(np.random.default_rng(rng.integers(2**63)), spec, self.n_areas)
             frame = m.attach(area.mjcf_model)
             frame.pos = [*spec.origin, 0.0]
             self.areas[spec.name] = area
 
-        # The buildings' outer walls, in the group of the cameras outside that see them.
-        m.attach(build_shells())
+        # The buildings' outer walls, in the group of the cameras outside that see them: one
+        # set per block that has an area (a block's car park and road cameras, and those of
+        # the other blocks' car parks and roads in range, see them: sim.simulation).
+        for block in range(blocks_of(self.n_areas)):
+            m.attach(build_shells(block))
+        if self.n_areas > 5:
+            # One lawn under the whole campus (every outdoor camera draws it), in place of the
+            # areas' own: the lawns of blocks apart would overlap and fight for the same pixels.
+            pts = np.vstack([np.asarray(poly) for poly in plan(self.n_areas).polygons.values()])
+            (x0, y0), (x1, y1) = pts.min(axis=0) - 150.0, pts.max(axis=0) + 150.0
+            grass = _texture(m, "grass", repeat=(0.25, 0.25), uniform=True, material="lawn")
+            lawn = _box(m.worldbody, "lawn", ((x0 + x1) / 2, (y0 + y1) / 2, -0.03), ((x1 - x0) / 2, (y1 - y0) / 2, 0.01),
+                        grass)
+            lawn.group = area_by_name(SHELL_AREA).group
 
         self.robots = {}
-        for spec in AREA_SPECS:
+        for spec in self.specs:
             robot = Robot(spec.robot, cam)
             area = self.areas[spec.name]
             set_group(robot.mjcf_model, spec.group)
-            start = self.to_world(area.name, area.route[0])
-            nxt = self.to_world(area.name, area.route[1])
+            start = self.to_world(area.spec.name, area.route[0])
+            nxt = self.to_world(area.spec.name, area.route[1])
             yaw = math.degrees(math.atan2(nxt[1] - start[1], nxt[0] - start[0]))
             frame = m.attach(robot.mjcf_model)
             frame.pos = [start[0], start[1], Robot.wheel_radius + 0.002]
@@ -556,7 +605,7 @@ class Campus:
 
     def route(self, robot_id: int) -> np.ndarray:
         area = self.areas[area_of_robot(robot_id).name]
-        return self.to_world(area.name, area.route)
+        return self.to_world(area.spec.name, area.route)
 
     def bounds(self, robot_id: int):
         spec = area_of_robot(robot_id)
