@@ -245,12 +245,11 @@ class CampusSim:
 
 # ------------------------------------------------------------------ culling
 
-# The kinds of area whose cameras see far (over hedges, past gates): they draw, besides their
-# own block's areas that they see into (AreaSpec.sees), the outdoor exteriors of the other
-# blocks (their car parks, roads and shells, and the robots in them) within the far clip plane.
-FAR_SEEING = ("car_park", "road")
-# The kinds whose cameras draw the campus lawn (outdoors), on a campus of more than five areas.
+# The kinds of area outdoors: their cameras draw, besides their own block's areas that they
+# see into (AreaSpec.sees), the other blocks' outdoor areas and shells (and the robots in
+# them) within the far clip plane, and the campus lawn. The corridors are closed all round.
 OUTDOOR = ("passageway", "car_park", "road")
+SHELLS_SEEN_BY = ("car_park", "road")  # a block's shells, for its own cameras (the five-area rule)
 ROUTE_MARGIN = 5.0  # metres about a route that a camera may stray (the route checks allow far less)
 
 
@@ -293,17 +292,18 @@ def camera_geoms(model, data, owners: list, robot_id: int, route) -> np.ndarray:
     - its own area's and those of the areas of its block it sees into (``AreaSpec.sees``:
       the car park and the road each other's), and its block's shells for those two: walls,
       ceilings and closed doors hide the rest of its block (the five-area campus's rule);
-    - for a car park or road camera, every geom of another block's car park, road or shells
-      (the exteriors that a camera outside can see: the buildings' shells close off the
-      corridors and passageways) that comes within the far clip plane of some point within
-      ``ROUTE_MARGIN`` of its route (geoms beyond it draw no pixel), and the robots of those
-      areas when their area has a geom drawn (a robot stands on its floor, whose bounding
-      sphere holds it);
+    - for an outdoor camera (passageway, car park, road), every geom of another block's
+      passageway, car park, road or shells (the buildings' shells and the corridors' own
+      walls close the corridors off; a passageway's wall ends and corner gaps show from
+      outside) that comes within the far clip plane of some point within ``ROUTE_MARGIN``
+      of its route (geoms beyond it draw no pixel), and the robots of those areas when
+      their area has a geom drawn (a robot stands on its floor, whose bounding sphere
+      holds it);
     - the campus lawn (more than five areas) for every outdoor camera.
     """
     spec = area_of_robot(robot_id)
     own = {spec.name, *spec.sees}
-    far = spec.kind in FAR_SEEING
+    far = spec.kind in OUTDOOR
     zfar = float(model.vis.map.zfar * model.stat.extent)
     route = np.asarray(route, dtype=np.float64)
     lo = np.array([*(route.min(axis=0) - ROUTE_MARGIN), 0.0])
@@ -326,10 +326,10 @@ def camera_geoms(model, data, owners: list, robot_id: int, route) -> np.ndarray:
         else:
             owner_spec = area_by_name(owner)
             same_block = owner_spec.block == spec.block
-            outdoor = owner_spec.kind in FAR_SEEING
+            outdoor = owner_spec.kind in OUTDOOR
         if same_block:
             if owner_spec is None:
-                drawn[g] = far  # the block's shells: the car park's group on the five-area campus
+                drawn[g] = spec.kind in SHELLS_SEEN_BY  # the car park's group on the five-area campus
             else:
                 drawn[g] = owner in own
             continue

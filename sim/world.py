@@ -507,9 +507,16 @@ def build_shells(block: int = 0) -> mjcf.RootElement:
     # building_west: its east face is the passageway's near facade (x -9.5 to -8.5).
     _slab(body, "building_west", -16.0, -9.5, -15.1, -1.0, 0.0, 8.0, facade)
     _slab(body, "building_west_south", -9.5, -8.5, -15.1, -15.0, 0.0, 8.0, facade)
-    if block > 0:  # the door of corridor_b's north wall onto the previous block's car park (sim.campus)
+    if block > 0:
+        # The door of corridor_b's north wall onto the previous block's car park (sim.campus).
         (x0, x1), y = BLOCK_DOOR_X, BLOCK_DOOR_Y
         _slab(body, "door_car_park", x0, x1, y, y + 0.06, 0.0, 2.1, rgba=[0.22, 0.17, 0.12, 1])
+        # building_1's walls go on below the ground (to the corridors' slabs under their floors),
+        # since that car park's cameras see their feet: else a sliver of a corridor's floor
+        # would show beneath them, between the lawn and the wall.
+        _slab(body, "building_1_north_footing", -1.4, 30.4, 5.1, 5.3, -0.07, 0.0, brick)
+        _slab(body, "building_1_east_footing", 30.2, 30.4, -3.7, 5.1, -0.07, 0.0, brick)
+        _slab(body, "building_1_west_footing", -1.4, -1.2, -3.7, 5.1, -0.07, 0.0, brick)
     set_group(m, area_by_name(SHELL_AREA).group)
     return m
 
