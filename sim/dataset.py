@@ -48,8 +48,8 @@ import numpy as np
 
 from common import files
 from common.errors import InputError, OutputError, SchemaError
-from sim.areas import AREA_SPECS, area_by_name, area_of_robot, robots_text
-from sim.campus import AREA_POLYGONS, BUILDINGS, OPENINGS, campus_block, inside
+from sim.areas import area_by_name, area_count, area_of_robot, area_specs, robots_text
+from sim.campus import campus_block, inside, plan
 from sim.config import PREPROCESSED_SHAPE, ConfigError, SimConfig
 from sim.schema import describe, is_int, require_int, require_keys, require_list, require_number, require_object, \
     require_str
@@ -480,7 +480,7 @@ def make_manifest(config: SimConfig, directory: Path, result: dict, codec: str |
         "versions": versions(),
         "gl": {"backend": result["gl"], "renderer": result["renderer"]},
         "config": config.to_dict(),
-        "campus": campus_block(),
+        "campus": campus_block(config.areas),
         **({"previews": _previews_block(codec)} if codec else {}),
     }
 
@@ -512,30 +512,44 @@ def _points(value, where: str, minimum: int) -> list:
     return points
 
 
-def _area_name(value, where: str) -> str:
+def _area_name(value, where: str, n=None) -> str:
     name = require_str(value, where)
-    try:
-        area_by_name(name)
-    except KeyError:
-        raise SchemaError(f"{where} {name!r} is not an area of the campus "
-                          f"(areas are {', '.join(s.name for s in AREA_SPECS)})") from None
+    names = [s.name for s in area_specs(n)]
+    if name not in names:
+        listed = ", ".join(names) if len(names) <= 5 else f"{', '.join(names[:5])}, ... ({len(names)} areas)"
+        raise SchemaError(f"{where} {name!r} is not an area of the campus (areas are {listed})")
     return name
 
 
-def validate_campus(block) -> None:
+def _manifest_areas(m: dict):
+    """The number of areas a manifest's config names (None: the five-area campus), or None
+    when it names none a campus can have (the config's own check then says so)."""
+    config = m.get("config")
+    n = config.get("areas") if isinstance(config, dict) else None
+    try:
+        area_count(n)
+    except ValueError:
+        return None
+    return n
+
+
+def validate_campus(block, n=None) -> None:
     """Check the manifest's ``campus`` block (world metres): every area's polygon, the
     adjacent pairs, the openings where they meet and the buildings; then that it is this
-    program's campus (sim.campus), since only that one can regenerate the frames."""
+    program's campus of ``n`` areas (sim.campus), since only that one can regenerate the frames."""
+    import functools
+
+    area = functools.partial(_area_name, n=n)  # a name of an area of this campus
     c = require_object(block, "campus")
     require_keys(c, "campus", CAMPUS_KEYS)
     areas = require_object(c["areas"], "campus.areas")
     for name, entry in areas.items():
-        _area_name(name, "campus.areas: key")
+        area(name, "campus.areas: key")
         require_object(entry, f"campus.areas.{name}")
         require_keys(entry, f"campus.areas.{name}", ("polygon",))
         _points(entry["polygon"], f"campus.areas.{name}.polygon", 3)
     for i, pair in enumerate(require_list(c["adjacent"], "campus.adjacent")):
-        a, b = (_area_name(v, f"campus.adjacent[{i}][{k}]") for k, v in
+        a, b = (area(v, f"campus.adjacent[{i}][{k}]") for k, v in
                 enumerate(require_list(pair, f"campus.adjacent[{i}]", length=2)))
         if a == b:
             raise SchemaError(f"campus.adjacent[{i}] pairs {a!r} with itself")
@@ -544,7 +558,7 @@ def validate_campus(block) -> None:
         require_object(entry, where)
         require_keys(entry, where, ("areas", "kind", "segment"))
         for k, v in enumerate(require_list(entry["areas"], f"{where}.areas", length=2)):
-            _area_name(v, f"{where}.areas[{k}]")
+            area(v, f"{where}.areas[{k}]")
         if require_str(entry["kind"], f"{where}.kind") not in ("door", "opening", "gate"):
             raise SchemaError(f"{where}.kind must be door, opening or gate, got {describe(entry['kind'])}")
         _points(entry["segment"], f"{where}.segment", 2)
@@ -557,7 +571,7 @@ def validate_campus(block) -> None:
         require_str(entry["name"], f"{where}.name")
         _points(entry["polygon"], f"{where}.polygon", 3)
         require_number(entry["height"], f"{where}.height")
-    if c != campus_block():
+    if c != campus_block(n):
         raise DatasetError("its campus block describes another layout of the campus than this program's "
                            "(it was recorded by another version, or edited)")
 
@@ -610,6 +624,7 @@ def validate_manifest(manifest) -> SimConfig | None:
     entries = require_list(m["robots"], "robots")
     if not entries:
         raise SchemaError("robots is empty: a dataset holds at least one robot")
+    n_areas = _manifest_areas(m)
     ids, names = [], set()
     for i, entry in enumerate(entries):
         where = f"robots[{i}]"
@@ -617,9 +632,10 @@ def validate_manifest(manifest) -> SimConfig | None:
         require_keys(entry, where, ROBOT_ENTRY_KEYS)
         rid = require_int(entry["id"], f"{where}.id")
         try:
-            spec = area_of_robot(rid)
+            spec = area_of_robot(rid, n_areas)
         except KeyError:
-            raise SchemaError(f"{where}.id {rid} is not a robot of the campus (robots are {robots_text()})") from None
+            raise SchemaError(f"{where}.id {rid} is not a robot of the campus (robots are "
+                              f"{robots_text(n_areas)})") from None
         if rid in ids:
             raise SchemaError(f"{where}.id: robot {rid} is listed twice in robots")
         ids.append(rid)
@@ -634,7 +650,7 @@ def validate_manifest(manifest) -> SimConfig | None:
             if not _SHA256.match(require_str(entry[key], f"{where}.{key}")):
                 raise SchemaError(f"{where}.{key} must be 64 lowercase hex digits, got {describe(entry[key])}")
 
-    validate_campus(m["campus"])
+    validate_campus(m["campus"], n_areas)
     config = SimConfig.from_dict(m["config"], "config")
     try:
         config.validate()
@@ -942,10 +958,13 @@ def write_map(path: Path, config: SimConfig, poses: dict) -> None:
     driven trajectory."""
     from sim.world import patrol_route
 
-    scale = 9  # px per metre
+    the_plan = plan(config.areas)
+    AREA_POLYGONS, BUILDINGS, OPENINGS = the_plan.polygons, the_plan.buildings, the_plan.openings  # noqa: N806
+    AREA_SPECS = area_specs(config.areas)  # noqa: N806
     pts = np.vstack([np.asarray(p) for p in [*AREA_POLYGONS.values(), *(b.polygon for b in BUILDINGS)]])
     x0, y0 = pts.min(axis=0) - 4.0
     x1, y1 = pts.max(axis=0) + (4.0, 8.0)
+    scale = min(9, max(2, int(3000 // max(x1 - x0, y1 - y0))))  # px per metre: 9 on the five-area campus
     w, h = int((x1 - x0) * scale), int((y1 - y0) * scale)
     img = np.full((h, w, 3), (190, 215, 190), np.uint8)  # grass
 

@@ -67,9 +67,11 @@ class LiveSource:
 
     kind = "live"
 
-    def __init__(self, robots, seed: int, rounds: int, camera: CameraConfig | None = None):
+    def __init__(self, robots, seed: int, rounds: int, camera: CameraConfig | None = None, areas: int = 5):
         self._preprocess = preprocess
-        self.config = SimConfig(seed=seed, robots=tuple(robots), frames=rounds, camera=camera or CameraConfig())
+        # A campus of ``areas`` areas (5: the five-area campus, as a config without --areas).
+        self.config = SimConfig(seed=seed, robots=tuple(robots), frames=rounds, camera=camera or CameraConfig(),
+                                areas=None if areas == 5 else areas)
         self.fps = float(self.config.fps)
         self.sim = CampusSim(self.config)
         self.robots = tuple(robots)

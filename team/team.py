@@ -51,7 +51,9 @@ from team.links import LinkedBus, parse_comms
 from team.messages import DEFAULT_STRATEGY, KeyframeBus, KeyframeMessage, MemoryDigest
 from team.strategies import DIGEST_EVERY, STRATEGIES, SharingStrategy, make_strategy
 
-BLIND_ID = 6          # the blind robot's id: the campus has robots 1-5
+BLIND_ID = 6          # the blind robot's id on the five-area campus (robots 1-5); on N areas, N + 1
+DEFAULT_AREAS = 5     # sim.areas.DEFAULT_AREAS (team imports nothing of sim)
+MAX_AREAS = 50        # sim.areas.MAX_AREAS
 
 
 class TeamConfigError(InputError):
@@ -76,16 +78,25 @@ class TeamConfig:
     strategy: str = DEFAULT_STRATEGY  # which keyframes to send, to whom (team.strategies)
     digest_every: int = DIGEST_EVERY  # rounds between digests (only the "targeted" strategy sends them)
     comms: str = ""              # the link model's SPEC (team.links); "": all-to-all, instant, lossless
+    areas: int = DEFAULT_AREAS   # the campus's areas (robots 1..areas); the blind robot is areas + 1
+
+    @property
+    def blind_id(self) -> int:
+        """The blind robot's id: one past the campus's robots (6 on the five-area campus)."""
+        return self.areas + 1
 
     def validate(self) -> None:
         if not self.team:
             raise TeamConfigError("the team is empty: pass e.g. --team 1,2,3")
+        if not _is_int(self.areas) or not 1 <= self.areas <= MAX_AREAS:
+            raise TeamConfigError(f"a campus has 1 to {MAX_AREAS} areas, got {self.areas!r}")
         if len(set(self.team)) != len(self.team):
             raise TeamConfigError(f"a robot is listed twice in --team {','.join(map(str, self.team))}")
-        if BLIND_ID in self.team:
-            raise TeamConfigError(f"robot {BLIND_ID} is the blind robot: add it with --blind, not in --team")
         if any(r <= 0 for r in self.team):
             raise TeamConfigError(f"robot ids are positive, got --team {','.join(map(str, self.team))}")
+        if self.blind_id in self.team:
+            campus = "" if self.areas == DEFAULT_AREAS else f" of the campus of {self.areas} areas (robots 1-{self.areas})"
+            raise TeamConfigError(f"robot {self.blind_id} is the blind robot{campus}: add it with --blind, not in --team")
         if self.period <= 0:
             raise TeamConfigError(f"--period must be a positive number of rounds, got {self.period}")
         if self.rounds <= 0:
@@ -154,7 +165,7 @@ class TeamConfig:
 
     @property
     def members(self) -> tuple:
-        return tuple(self.team) + ((BLIND_ID,) if self.blind else ())
+        return tuple(self.team) + ((self.blind_id,) if self.blind else ())
 
     def to_dict(self) -> dict:
         d = {"team": list(self.team), "period": self.period, "blind": self.blind, "seed": self.seed,
@@ -167,6 +178,8 @@ class TeamConfig:
                 d["digest_every"] = self.digest_every
         if self.comms:  # and one without a link model
             d["comms"] = self.comms
+        if self.areas != DEFAULT_AREAS:  # and one on the five-area campus
+            d["areas"] = self.areas
         return d
 
     @classmethod
@@ -178,7 +191,7 @@ class TeamConfig:
         unknown = sorted(set(d) - fields)
         if unknown:
             raise SchemaError(f"{where}.{unknown[0]} is not a team setting (known: {', '.join(sorted(fields))})")
-        missing = sorted(fields - set(d) - {"events", "strategy", "digest_every", "comms"})
+        missing = sorted(fields - set(d) - {"events", "strategy", "digest_every", "comms", "areas"})
         if missing:
             raise SchemaError(f"{where}.{missing[0]} is missing")
         strategy = d.get("strategy", DEFAULT_STRATEGY)
@@ -197,12 +210,16 @@ class TeamConfig:
                 raise SchemaError(f"{where}.{key} must be a whole number, got {d[key]!r}")
         if not isinstance(d["blind"], bool):
             raise SchemaError(f"{where}.blind must be true or false, got {d['blind']!r}")
+        areas = d.get("areas", DEFAULT_AREAS)
+        if not _is_int(areas) or "areas" in d and areas == DEFAULT_AREAS:
+            raise SchemaError(f"{where}.areas must be a whole number of areas other than {DEFAULT_AREAS} "
+                              f"(absent: {DEFAULT_AREAS}), got {areas!r}")
         comms = d.get("comms", "")
         if not isinstance(comms, str) or "comms" in d and not comms:
             raise SchemaError(f"{where}.comms must be a link model's SPEC (e.g. \"range=30\"), got {comms!r}")
         config = cls(team=tuple(team), period=d["period"], blind=d["blind"], seed=d["seed"], rounds=d["rounds"],
                      gng=GNGParams.from_dict(d["gng"], strict=True), events=_events_from(d.get("events", []), where),
-                     strategy=strategy, digest_every=d.get("digest_every", DIGEST_EVERY), comms=comms)
+                     strategy=strategy, digest_every=d.get("digest_every", DIGEST_EVERY), comms=comms, areas=areas)
         config.validate()
         return config
 
@@ -431,7 +448,7 @@ class Team:
         self.config = config
         self.observers = tuple(observers)
         streams = config.streams()
-        self.robots = [Robot(rid, config.sources, config.gng, *streams[rid], blind=(rid == BLIND_ID and config.blind),
+        self.robots = [Robot(rid, config.sources, config.gng, *streams[rid], blind=(rid == config.blind_id and config.blind),
                              observers=self.observers, strategy=config.make_strategy())
                        for rid in config.members]
         spec = config.comms_spec()

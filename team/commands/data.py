@@ -7,14 +7,16 @@ from pathlib import Path
 
 from sim.config import CameraConfig, SimConfig, parse_size
 from sim.dataset import record, verify
-from team.commands.options import add_jobs, add_quiet, finite, int_list, positive, positive_number, whole
+from team.commands.options import add_jobs, add_quiet, areas_option, finite, id_list, positive, positive_number, whole
 
 
 def sim_config(args) -> SimConfig:
     w, h = parse_size(args.size)
     camera = CameraConfig(width=w, height=h, gl=args.gl, shadows=args.shadows, multisample=args.multisample)
-    config = SimConfig(seed=args.seed, robots=tuple(args.robots), frames=args.frames, fps=args.fps, camera=camera,
-                       laps=getattr(args, "laps", None))
+    areas = getattr(args, "areas", None)
+    robots = tuple(args.robots) if args.robots is not None else tuple(range(1, (areas or 5) + 1))
+    config = SimConfig(seed=args.seed, robots=robots, frames=args.frames, fps=args.fps, camera=camera,
+                       laps=getattr(args, "laps", None), areas=areas)
     config.validate()
     return config
 
@@ -87,7 +89,9 @@ def add_sim_options(p, frames_default=2500):
     p.add_argument("--seed", type=whole("--seed", 0), default=0, help="run seed: derives every random stream (default 0)")
     p.add_argument("--frames", type=positive("--frames"), default=frames_default,
                    help=f"frames per robot (default {frames_default})")
-    p.add_argument("--robots", type=int_list("--robots"), default=[1, 2, 3, 4, 5], help="robot ids, e.g. 1,2,3 (default all five)")
+    p.add_argument("--robots", type=id_list("--robots"), default=None,
+                   help="robot ids, e.g. 1,2,3 or 1-3,7 (default every robot of the campus)")
+    areas_option(p)
     p.add_argument("--size", default="320x240", help="render size WxH before preprocessing to 80x60 (default 320x240)")
     p.add_argument("--fps", type=finite("--fps"), default=10.0, help="frames per second of simulated time (default 10)")
     p.add_argument("--gl", default="egl", choices=["egl", "osmesa"], help="headless GL backend (default egl)")

@@ -11,7 +11,7 @@ from common.errors import InputError, SchemaError
 from sim.config import CameraConfig, parse_size
 from sim.dataset import open_dataset
 from sim.gl import setup_gl
-from team.commands.options import add_quiet, int_list, positive, whole
+from team.commands.options import add_quiet, areas_option, id_list, positive, whole
 from team.experiments.queries import QUERY_EVERY, QUERY_STRIDE, QueryError, QuerySet
 from team.experiments.run import RunOptions, check_result, run_team
 from team.experiments.sweep import dataset_record, gng_params
@@ -97,7 +97,7 @@ def cmd_learn(args) -> int:
     rounds = args.rounds if args.rounds is not None else ds.frames
     config = TeamConfig(team=tuple(args.team), period=args.period, blind=args.blind, seed=args.seed,
                         rounds=rounds, gng=gng_params(args.frame_skip), events=events_of(args), **strategy_of(args),
-                        comms=comms_of(args))
+                        comms=comms_of(args), areas=dataset_areas(ds))
     config.validate()
     source = DatasetSource(ds, config.team, rounds, loop=args.loop)
     queries = QuerySet(open_dataset(args.queries), config.team, args.query_stride, training=ds) if args.queries else None
@@ -106,22 +106,28 @@ def cmd_learn(args) -> int:
                 args.query_every)
 
 
-def _live_source(team, live: dict):
+def dataset_areas(ds) -> int:
+    """The number of areas of a dataset's campus (its robots' ids run 1..N; the blind robot
+    is N + 1): the recording's ``--areas``, five for the five-area campus and imported footage."""
+    return 5 if ds.imported else ds.config.n_areas
+
+
+def _live_source(team, live: dict, areas: int = 5):
     w, h = live["size"]
     camera = CameraConfig(width=w, height=h, gl=live["gl"])
     camera.validate()
     setup_gl(live["gl"])
-    return LiveSource(team, live["seed"], live["frames"], camera)
+    return LiveSource(team, live["seed"], live["frames"], camera, areas=areas)
 
 
 def cmd_live(args) -> int:
     config = TeamConfig(team=tuple(args.team), period=args.period, blind=args.blind, seed=args.seed,
                         rounds=args.frames, gng=gng_params(args.frame_skip), events=events_of(args),
-                        **strategy_of(args), comms=comms_of(args))
+                        **strategy_of(args), comms=comms_of(args), areas=args.areas or 5)
     config.validate()
     w, h = parse_size(args.size)
     live = {"seed": args.seed, "frames": args.frames, "size": [w, h], "gl": args.gl}
-    source = _live_source(config.team, live)
+    source = _live_source(config.team, live, config.areas)
     try:
         return _run(config, source, args, {"live": live},
                     RunOptions(figures=not args.no_figures, log_messages=args.log_messages, central=args.central))
@@ -159,7 +165,7 @@ def cmd_rerun(args) -> int:
         live = result.get("live")
         if not isinstance(live, dict) or set(live) != {"seed", "frames", "size", "gl"}:
             raise SchemaError(f"{path}: live must hold seed, frames, size and gl")
-        source = _live_source(config.team, live)
+        source = _live_source(config.team, live, config.areas)
         try:
             return _run(config, source, args, {"live": live}, options)
         finally:
@@ -182,7 +188,8 @@ def _recorded_queries(result: dict, path: Path, config: TeamConfig, ds):
 
 
 def _team_options(p):
-    p.add_argument("--team", type=int_list("--team"), default=[1, 2, 3, 4, 5], help="sighted robots, e.g. 1,2,3 (default all five)")
+    p.add_argument("--team", type=id_list("--team"), default=[1, 2, 3, 4, 5],
+                   help="sighted robots, e.g. 1,2,3, 1-20 or 1-3,7 (default 1-5)")
     p.add_argument("--period", type=positive("--period"), default=15, help="rounds between keyframe broadcasts (default 15)")
     p.add_argument("--blind", action="store_true", help="add a blind robot (no camera) to the team")
     p.add_argument("--seed", type=whole("--seed", 0), default=0, help="run seed (default 0)")
@@ -249,6 +256,7 @@ def add_commands(sub) -> None:
     p.add_argument("--frames", type=positive("--frames"), default=2500, help="rounds (one camera frame each) to run (default 2500)")
     p.add_argument("--size", default="320x240", help="render size (default 320x240)")
     p.add_argument("--gl", default="egl", choices=["egl", "osmesa"])
+    areas_option(p)
     p.set_defaults(func=cmd_live, paths=("out",))
 
     p = sub.add_parser("rerun", help="repeat a run from its own result.json (identical memories and result)")

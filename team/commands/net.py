@@ -8,7 +8,7 @@ from pathlib import Path
 
 from common.errors import InputError
 from sim.dataset import open_dataset
-from team.commands.options import add_quiet, int_list, positive, positive_number, whole
+from team.commands.options import add_quiet, id_list, positive, positive_number, whole
 from team.team import TeamConfig
 
 
@@ -103,7 +103,7 @@ def cmd_net(args) -> int:
 
 
 def _common(p):
-    p.add_argument("--team", type=int_list("--team"), default=[1, 2, 3, 4, 5], help="robot ids (default 1,2,3,4,5)")
+    p.add_argument("--team", type=id_list("--team"), default=[1, 2, 3, 4, 5], help="robot ids, e.g. 1,2,3 or 1-3,7 (default 1-5)")
     p.add_argument("--period", type=positive("--period"), default=15, help="rounds between keyframe broadcasts (default 15)")
     p.add_argument("--seed", type=whole("--seed", 0), default=0, help="run seed (default 0)")
     p.add_argument("--rounds", type=positive("--rounds"), default=None, help="rounds to run (default: the dataset's frames)")

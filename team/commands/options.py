@@ -66,6 +66,60 @@ def int_list(name, minimum=1):
     return parse
 
 
+def parse_ids(name: str, text: str, minimum: int = 1) -> list:
+    """Robot ids as ``--team``/``--robots`` take them: comma-separated ids and ranges
+    (``1-20``, ``1-3,7``), in the order given, each at least ``minimum`` and none twice;
+    ValueError naming ``name`` and the fix otherwise."""
+    example = "e.g. 1,2,3, 1-20 or 1-3,7"
+    values = []
+    parts = [part.strip() for part in str(text).split(",")]
+    if not any(parts):
+        raise ValueError(f"{name} is empty: give robot ids, {example}")
+    for part in parts:
+        if not part:
+            continue
+        lo_text, dash, hi_text = part.partition("-")
+        try:
+            lo = int(lo_text)
+            hi = int(hi_text) if dash else lo
+        except ValueError:
+            raise ValueError(f"{name} {text!r}: {part!r} is not a robot id or a range of them ({example})") from None
+        if dash and hi < lo:
+            raise ValueError(f"{name} {text!r}: the range {part!r} runs backwards: write it low-high, "
+                             f"e.g. {hi}-{lo}")
+        if lo < minimum:
+            raise ValueError(f"{name} must be at least {minimum}, got {lo}")
+        values.extend(range(lo, hi + 1))
+    dup = [v for k, v in enumerate(values) if v in values[:k]]
+    if dup:
+        raise ValueError(f"{name} lists {dup[0]} twice: give each robot once")
+    return values
+
+
+def id_list(name, minimum=1):
+    """Robot ids and ranges of them (:func:`parse_ids`), as an argparse type."""
+    def parse(text):
+        try:
+            return parse_ids(name, text, minimum)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    return parse
+
+
+def areas_option(p):
+    """``--areas N``: a campus of N areas (1-50; 5, the default, is the five-area campus)."""
+    from sim.config import ConfigError, parse_areas
+
+    def parse(text):
+        try:
+            return parse_areas(text)
+        except ConfigError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    p.add_argument("--areas", type=parse, default=None, metavar="N",
+                   help="areas of the campus, one robot each: 1-50 (default 5, the five-area campus)")
+
+
 def add_jobs(p, default, what="processes"):
     p.add_argument("--jobs", type=positive("--jobs"), default=default, help=f"{what} (default {default})")
 

@@ -88,7 +88,7 @@ def ensure_dataset(path: Path, frames: int, seed: int = 0, progress: bool = True
     config = SimConfig(seed=seed, frames=frames) if laps is None else SimConfig(seed=seed, frames=frames, laps=laps)
     try:
         ds = open_dataset(path)
-        if ds.manifest.get("config") == config.to_dict() and set(ds.robots) >= set(ROBOT_AREAS):
+        if ds.manifest.get("config") == config.to_dict() and set(ds.robots) >= set(config.robot_ids):
             for r in ds.robots:
                 ds.load(r)  # checksums
             return ds, 0.0
