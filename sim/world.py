@@ -621,11 +621,18 @@ class Campus:
         x0, x1, y0, y1 = area.bounds
         return (x0 + ox, x1 + ox, y0 + oy, y1 + oy)
 
-    def compile(self):
-        """The MjModel of this campus (imports mujoco: select the GL backend first)."""
+    def compile(self, share_textures: bool | None = None):
+        """The MjModel of this campus (imports mujoco: select the GL backend first).
+
+        ``share_textures`` (default: on a campus of more than five areas) makes the areas'
+        copies of one texture, and of one material, one (:func:`share_assets`): GPU texture
+        memory and compile time stay those of the distinct textures, whatever N. The
+        five-area campus is compiled as it always was."""
         import mujoco
 
         xml = self.mjcf_model.to_xml_string()
+        if share_textures if share_textures is not None else self.n_areas > 5:
+            xml = share_assets(xml)
         return mujoco.MjModel.from_xml_string(xml, self.mjcf_model.get_assets())
 
 
@@ -633,3 +640,35 @@ def set_group(model: mjcf.RootElement, group: int) -> None:
     for geom in model.find_all("geom"):
         geom.group = group
 
+
+
+def share_assets(xml: str) -> str:
+    """The MJCF ``xml`` with its duplicate textures (the same file or builtin and settings
+    under other names: each attached area adds its own) made one, then its duplicate
+    materials (the same settings and texture), and every reference renamed to the one kept."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(xml)
+    asset = root.find("asset")
+    if asset is None:
+        return xml
+
+    def dedupe(tag: str, rename: dict) -> dict:
+        kept, renamed = {}, {}
+        for el in list(asset.findall(tag)):
+            if tag == "material" and el.get("texture") in rename:
+                el.set("texture", rename[el.get("texture")])
+            key = tuple(sorted((k, v) for k, v in el.attrib.items() if k not in ("name", "class")))
+            if key in kept:
+                renamed[el.get("name")] = kept[key]
+                asset.remove(el)
+            else:
+                kept[key] = el.get("name")
+        return renamed
+
+    textures = dedupe("texture", {})
+    materials = dedupe("material", textures)
+    for el in root.iter():
+        if el.get("material") in materials:
+            el.set("material", materials[el.get("material")])
+    return ET.tostring(root, encoding="unicode")
