@@ -1,12 +1,17 @@
 """Speed of the headless campus: physics, cameras, real-time factor, a whole dataset.
 
-    .venv/bin/python benchmarks/bench_sim.py [--frames 2500] [--skip-dataset]
+    .venv/bin/python benchmarks/bench_sim.py [--frames 2500] [--skip-dataset] [--areas 5,20,50 [--areas-only]]
 
 Prints, for the 5-robot patrol: physics steps per second (bare mj_step and with the
 patrol controllers), camera frames per second at 320x240 and at 80x60 render size, each
 camera's render time with its render groups against its own area's group alone,
 the real-time factor, and the wall time of recording a dataset on one process and on
 two (the baseline and the ratio, measured in the same run).
+
+For campuses of N areas (``--areas``, one robot each): the build (MJCF, compile with and
+without the areas' textures shared, renderer), the textures on the GPU, one tick's physics
+and patrol control, and each tick's rendering at 320x240 with the culling against drawing
+every area, frame by frame alternated on the same patrol (``bench_areas``).
 """
 
 from __future__ import annotations
@@ -110,11 +115,88 @@ def bench_dataset(frames: int, jobs: int) -> float:
         return time.perf_counter() - start
 
 
+def bench_areas(n: int, ticks: int = 6) -> dict:
+    """A campus of ``n`` areas: build times (s), textures, physics per tick, and render ms per
+    tick (all ``n`` cameras, 320x240) culled and drawing everything, alternated."""
+    import mujoco
+    import numpy as np
+
+    from sim.areas import HIDDEN_GROUP
+    from sim.simulation import simulation_streams
+    from sim.world import Campus
+
+    config = SimConfig(seed=0, areas=None if n == 5 else n, robots=tuple(range(1, n + 1)), frames=ticks)
+    out = {"n": n}
+    start = time.perf_counter()
+    campus = Campus(config, simulation_streams(config)["campus"])
+    out["mjcf"] = time.perf_counter() - start
+    for share in (False, True):
+        start = time.perf_counter()
+        model = campus.compile(share_textures=share)
+        out["compile_shared" if share else "compile_copies"] = time.perf_counter() - start
+        texture_bytes = int(np.sum(model.tex_width * model.tex_height * model.tex_nchannel))
+        out["textures_shared" if share else "textures_copies"] = (model.ntex, texture_bytes)
+    start = time.perf_counter()
+    sim = CampusSim(config)
+    out["sim"] = time.perf_counter() - start  # the whole build: MJCF, compile, controllers, renderer, culling
+    out["ngeom"] = sim.model.ngeom
+    every = mujoco.MjvOption()
+    every.geomgroup[:] = 1
+    every.geomgroup[HIDDEN_GROUP] = 0
+    out["drawn"] = float(np.mean([np.mean(g == 0) for g in sim.draw_groups.values()]))
+    physics = culled = full = 0.0
+    for tick in range(ticks):
+        for i, rid in enumerate(sim.robot_ids):
+            for k in range(2):  # culled first on even ticks, everything first on odd ones
+                draw_all = (k + tick) % 2 == 1
+                start = time.perf_counter()
+                if draw_all:
+                    sim.renderer.update_scene(sim.data, camera=f"robot{rid}/eye", scene_option=every)
+                else:
+                    sim.model.geom_group[:] = sim.draw_groups[rid]
+                    sim.renderer.update_scene(sim.data, camera=f"robot{rid}/eye", scene_option=sim.scene_option)
+                    sim.model.geom_group[:] = sim._groups
+                sim.renderer.render()
+                spent = time.perf_counter() - start
+                if draw_all:
+                    full += spent
+                else:
+                    culled += spent
+        start = time.perf_counter()
+        sim.advance()
+        physics += time.perf_counter() - start
+    sim.close()
+    out["physics_tick"] = physics / ticks
+    out["culled_tick"] = culled / ticks
+    out["all_tick"] = full / ticks
+    return out
+
+
+def print_areas(ns) -> None:
+    for n in ns:
+        r = bench_areas(n)
+        (nt_c, b_c), (nt_s, b_s) = r["textures_copies"], r["textures_shared"]
+        print(f"campus of {n} areas ({r['ngeom']} geoms): build {r['sim']:.2f} s (MJCF {r['mjcf']:.2f} s, compile "
+              f"{r['compile_shared']:.2f} s with textures shared against {r['compile_copies']:.2f} s with a copy "
+              f"per area); textures {nt_s} ({b_s / 2**20:.1f} MiB) against {nt_c} ({b_c / 2**20:.1f} MiB)")
+        print(f"  one tick (0.1 s): physics and patrol control {r['physics_tick'] * 1e3:.1f} ms; rendering {n} cameras "
+              f"at 320x240 {r['culled_tick'] * 1e3:.0f} ms culled (each camera draws {100 * r['drawn']:.0f}% of the "
+              f"geoms on average) against {r['all_tick'] * 1e3:.0f} ms drawing every area "
+              f"({r['all_tick'] / r['culled_tick']:.2f}x); {r['culled_tick'] / n * 1e3:.2f} against "
+              f"{r['all_tick'] / n * 1e3:.2f} ms per frame; real time needs the tick under 100 ms")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=2500, help="frames per robot of the dataset timing")
     parser.add_argument("--skip-dataset", action="store_true")
+    parser.add_argument("--areas", default="5,20,50", help="campus sizes of the areas benchmark (default 5,20,50)")
+    parser.add_argument("--areas-only", action="store_true", help="only the campuses of --areas")
     args = parser.parse_args()
+    ns = [int(v) for v in args.areas.split(",") if v]
+    if args.areas_only:
+        print_areas(ns)
+        return 0
 
     bare, controlled = bench_physics()
     print(f"physics, 5 robots + campus: {bare:,.0f} mj_step/s bare, {controlled:,.0f} steps/s with patrol control "
@@ -136,6 +218,7 @@ def main() -> int:
     rtf = bench_pipeline()
     print(f"whole patrol (physics + 5 cameras at 320x240 + preprocessing), one process: real-time factor {rtf:.2f}x "
           f"({rtf * 10:.1f} ticks/s)")
+    print_areas(ns)
     if not args.skip_dataset:
         one = bench_dataset(args.frames, jobs=1)
         two = bench_dataset(args.frames, jobs=2)

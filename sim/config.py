@@ -19,9 +19,11 @@ from common.frames import FRAME_SHAPE
 from sim.areas import DEFAULT_AREAS, MAX_AREAS, ROBOT_IDS, area_count, area_specs, robots_text
 from sim.schema import OPTIONAL, dataclass_from_dict, is_int, is_number
 
-# Robot id -> the name of the area it patrols, derived from sim.areas (every robot of a
-# campus of up to MAX_AREAS: a robot's area depends on its id alone, sim.areas).
-ROBOT_AREAS = {spec.robot: spec.name for spec in area_specs(MAX_AREAS)}
+# Robot id -> the name of the area it patrols on the five-area campus, derived from sim.areas;
+# ALL_ROBOT_AREAS: every robot of a campus of up to MAX_AREAS (a robot's area depends on its
+# id alone, sim.areas).
+ROBOT_AREAS = {spec.robot: spec.name for spec in area_specs()}
+ALL_ROBOT_AREAS = {spec.robot: spec.name for spec in area_specs(MAX_AREAS)}
 PREPROCESSED_SHAPE = FRAME_SHAPE  # (height, width) of the grey frames the memories learn
 GL_BACKENDS = ("egl", "osmesa")
 FPS_RANGE = (1.0, 200.0)          # frames per second of simulated time

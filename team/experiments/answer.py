@@ -42,7 +42,7 @@ from common.errors import InputError, SchemaError
 from common.files import write_figure
 from common.frames import FRAME_DIM, FRAME_SHAPE
 from memory import GrowingNeuralGas
-from sim.config import ROBOT_AREAS
+from sim.config import ALL_ROBOT_AREAS
 from sim.dataset import MANIFEST, open_dataset
 from sim.simulation import preprocess, to_float
 from team.experiments.queries import QUERY_STRIDE, QuerySet
@@ -85,7 +85,7 @@ class RunMemories:
         if robot.blind:
             return None
         recorded = {r.get("id"): r.get("area") for r in self.result.get("robots", []) if isinstance(r, dict)}
-        return recorded.get(robot.id) or ROBOT_AREAS.get(robot.id)
+        return recorded.get(robot.id) or ALL_ROBOT_AREAS.get(robot.id)
 
 
 def _rerun_fix(run_dir: Path) -> str:

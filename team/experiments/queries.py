@@ -22,7 +22,7 @@ import numpy as np
 from common.errors import InputError
 from common.frames import FRAME_DIM
 from memory import NOISE_SOURCE
-from sim.config import ROBOT_AREAS
+from sim.config import ALL_ROBOT_AREAS
 from team.team import Team, TeamObserver, query_memories, source_name
 
 QUERY_STRIDE = 5        # every 5th frame of the query dataset (0.5 s apart at 10 fps)
@@ -257,7 +257,7 @@ def event_measures(trace: list, events, queries: QuerySet) -> dict:
     out = {"deaths": [], "joins": []}
     for rnd, rid, kind in events:
         name = source_name(rid)
-        area = queries.area_of.get(rid, ROBOT_AREAS.get(rid))
+        area = queries.area_of.get(rid, ALL_ROBOT_AREAS.get(rid))
         if kind == "kill" and area in queries.areas:
             before = [t for t in trace if t["round"] == rnd and name in t["robots"]]
             own = before[0]["robots"][name][area] if before else None

@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from common.files import write_json
-from sim.config import ROBOT_AREAS, ConfigError, SimConfig
+from sim.config import ConfigError, SimConfig
 from sim.simulation import lap_speeds
 from sim.dataset import DatasetError, open_dataset, record
 from team.experiments.report import write_report

@@ -33,7 +33,7 @@ import numpy as np
 from common.errors import SchemaError
 from common.files import StagedDirectory, check_output_dir, write_json, write_npz
 from memory import NOISE_SOURCE, draw_memory, load_memory_arrays
-from sim.config import ROBOT_AREAS
+from sim.config import ALL_ROBOT_AREAS
 from team.experiments.baselines import CENTRAL, CentralMemory, NoSharing
 from team.experiments.figures import keyframe_montage
 from team.experiments.observers import FLOW_KEYS, Bandwidth, CompositionTrace, ForeignFlows, MessageLog, ShareTrace
@@ -80,7 +80,7 @@ class AppearanceReference:
     """The recorded frames that appearance labels are taken from (every 5th of each robot),
     flattened to float32 once per run, with their areas and squared norms."""
 
-    def __init__(self, recorded: dict, area_names: dict = ROBOT_AREAS):
+    def __init__(self, recorded: dict, area_names: dict = ALL_ROBOT_AREAS):
         refs, areas = [], []
         for rid, frames in sorted(recorded.items()):
             sub = np.asarray(frames)[::APPEARANCE_STRIDE]
@@ -98,13 +98,13 @@ class AppearanceReference:
         return [self.areas[k] for k in nearest], rms
 
 
-def provenance_area(source: str, area_names: dict = ROBOT_AREAS) -> str:
+def provenance_area(source: str, area_names: dict = ALL_ROBOT_AREAS) -> str:
     if source == NOISE_SOURCE:
         return NOISE_SOURCE
     return area_names[int(source.removeprefix("robot"))]
 
 
-def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference, area_names: dict = ROBOT_AREAS) -> dict:
+def robot_summary(robot, trace: ShareTrace, reference: AppearanceReference, area_names: dict = ALL_ROBOT_AREAS) -> dict:
     shares = robot.shares()
     mem = robot.memory
     prov = mem.provenance_
@@ -216,7 +216,7 @@ def run_result(config: TeamConfig, options: RunOptions, source, robots, trace: S
     bandwidth. Written by ``run_team`` and by ``net`` (team.net.launcher), so both give the
     same result for the same memories."""
     # The areas by robot: the campus's, or an imported dataset's own names (sim.importer).
-    area_names = {**ROBOT_AREAS, **getattr(source, "areas", {})}
+    area_names = {**ALL_ROBOT_AREAS, **getattr(source, "areas", {})}
     reference = AppearanceReference(source.recorded(), area_names)  # built once, used for every robot
     summaries = [robot_summary(r, trace, reference, area_names) for r in robots]
     means = team_shares(robots)
@@ -289,7 +289,7 @@ def write_figures(team: Team, trace: ShareTrace, result: dict, out: Path) -> lis
     """The run's figures; returns their file names."""
     names = []
     for robot in team.robots:
-        label = "blind robot" if robot.blind else f"{robot.name} ({ROBOT_AREAS[robot.id]})"
+        label = "blind robot" if robot.blind else f"{robot.name} ({ALL_ROBOT_AREAS[robot.id]})"
         draw_memory(robot.memory, out / f"{robot.name}_memory.png", own=robot.own or None,
                     title=f"{label}: {robot.memory.n_nodes_} nodes, team {result['team']}, period {result['period']}")
         keyframe_montage(robot.memory, out / f"{robot.name}_keyframes.png", title=f"{label}: one keyframe per cluster")
