@@ -45,7 +45,7 @@ def is_imported(ds) -> bool:
 
 def area_outlines(manifest: dict) -> dict:
     """area name -> (outline [K, 2] campus x, y, route [M, 2] or None), for the campus plan."""
-    from sim.areas import AREA_SPECS
+    from sim.areas import area_count, area_specs
     from sim.gl import setup_gl
 
     setup_gl()  # sim.world loads dm_control, and so mujoco: headless, not its default GLFW
@@ -57,8 +57,14 @@ def area_outlines(manifest: dict) -> dict:
     if isinstance(campus, dict):
         polygons = {name: np.asarray(entry["polygon"], dtype=float).reshape(-1, 2)
                     for name, entry in campus["areas"].items()}
-    for spec in AREA_SPECS:
-        cls = area_class(spec.name)
+    config = manifest.get("config")
+    n = config.get("areas") if isinstance(config, dict) else None  # a campus of N areas (validated)
+    try:
+        area_count(n)
+    except ValueError:
+        n = None
+    for spec in area_specs(n):
+        cls = area_class(spec.kind)
         ox, oy = spec.origin
         route = cls.make_route() + np.asarray(spec.origin)
         if spec.name in polygons:

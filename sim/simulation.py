@@ -310,6 +310,8 @@ def camera_geoms(model, data, owners: list, robot_id: int, route) -> np.ndarray:
     hi = np.array([*(route.max(axis=0) + ROUTE_MARGIN), 2.0])
     centre, half = (lo + hi) / 2, (hi - lo) / 2
     robot_geom = robot_geoms(model)
+    gaps = np.linalg.norm(np.maximum(0.0, np.abs(np.asarray(data.geom_xpos) - centre) - half), axis=1) \
+        - np.asarray(model.geom_rbound)
     drawn = np.zeros(model.ngeom, dtype=bool)
     areas_in_range = set()
     for g, owner in enumerate(owners):
@@ -335,8 +337,7 @@ def camera_geoms(model, data, owners: list, robot_id: int, route) -> np.ndarray:
             continue
         if not (far and outdoor) or robot_geom[g]:
             continue
-        gap = np.linalg.norm(np.maximum(0.0, np.abs(data.geom_xpos[g] - centre) - half)) - model.geom_rbound[g]
-        if gap <= zfar:
+        if gaps[g] <= zfar:
             drawn[g] = True
             if owner_spec is not None:
                 areas_in_range.add(owner)

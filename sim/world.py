@@ -1,4 +1,4 @@
-"""The campus as composable PyMJCF models: a robot, five areas, the campus that attaches them.
+"""The campus as composable PyMJCF models: a robot, five kinds of area, the campus that attaches them.
 
 Each part is a small Python object owning its ``mjcf.RootElement`` (dm_control's PyMJCF);
 attaching prefixes every name with the part's model name (``robot1/eye``,
@@ -10,7 +10,11 @@ Coordinates: every area is built in its own frame, x along its length from 0, y 
 it centred on 0, the floor's top at z = 0; the campus places each frame at an origin
 (translated, never rotated), so that the areas adjoin as one campus (:mod:`sim.campus`:
 the plan, the doors, openings and gate between neighbours, and the buildings, whose outer
-walls seen from outside are the campus's ``shells``).
+walls seen from outside are the campus's ``shells``). A campus of N areas (``--areas``) is
+made of blocks, translated copies of the five areas (sim.areas, sim.campus): each copy is
+its kind's ``Area`` class built from its own ``AreaSpec``, and every block after the first
+varies by its seed (the landmarks' places, the doors' texture, the lights' brightness, the
+parked cars), never in its plan.
 Only the invisible ground plane collides (with wheels and caster): walls and landmarks are
 visual, which keeps the physics cheap and a robot that strays is seen by the route checks
 rather than stopped by a wall.
@@ -30,9 +34,11 @@ from sim.config import CameraConfig, SimConfig
 from sim.textures import texture_path
 
 VISUAL = dict(contype=0, conaffinity=0)   # seen, never touched
-# Each area's geoms (and its robot's) are in a geom group of their own (AreaSpec.group),
-# and a camera draws its own area's group and those of the neighbours it sees into
-# (AreaSpec.sees: the car park and the road, over the hedge and the gate). The other areas
+# Each area's geoms (and its robot's) are in its kind's geom group (AreaSpec.group), and a
+# camera draws its own area's geoms and those of the neighbours it sees into (AreaSpec.sees:
+# the car park and the road, over the hedge and the gate); on a campus of more than five
+# areas also what it sees of other blocks (sim.simulation.camera_geoms, which culls by
+# writing model.geom_group per camera: MuJoCo has only six groups). The other areas
 # are hidden from it by walls and closed doors, so this is culling, not a change of what a
 # camera could see (tests/test_campus_plan.py renders every camera against all groups); on
 # a software renderer the cost of a render is mostly per geom, so it saves about 2x against
@@ -528,9 +534,10 @@ def shells_name(block: int) -> str:
 
 
 class Campus:
-    """The whole world: five areas, five robots on their routes, lights and sky.
+    """The whole world: N areas (five without ``config.areas``), a robot on each route, the
+    buildings' shells of each block, lights and sky.
 
-    All five robots always drive (physics is cheap), whichever are recorded: MuJoCo
+    All N robots always drive (physics is cheap), whichever are recorded: MuJoCo
     solves all contacts together, so leaving a robot out would change the others' last
     bits, and a robot's stream must not depend on which others are filmed.
 
