@@ -44,6 +44,16 @@ runs to that outer wall face (5.3 m, not 5.1 m, north of the wing's axis) in eve
 so that it shares the door's segment with the car park's polygon; one lawn under the whole
 campus replaces the areas' own lawns (sim.world). A campus of fewer than five areas is the
 first N of the five, on the same plan.
+
+What a camera sees on such a campus (``sim.simulation.camera_geoms``, the rule ``sees``
+generalised): of its own block, exactly what it sees on the five-area campus (its area, the
+neighbours in ``AreaSpec.sees``, the shells for the car park and the road); of the other
+blocks, nothing from a corridor (closed all round), and from an outdoor camera (passageway,
+car park, road) their outdoor areas and shells, the geoms of them that come within the far
+clip plane (300 m) of its route. A block's corridors are closed off by its building_1
+shells (with footings below the ground, in every block after the first, where the previous
+block's car park looks at them); its passageway is not (the ends of its walls and its
+corner gaps show), so it counts as outdoor.
 """
 
 from __future__ import annotations
