@@ -632,10 +632,10 @@ def validate_manifest(manifest) -> SimConfig | None:
         require_keys(entry, where, ROBOT_ENTRY_KEYS)
         rid = require_int(entry["id"], f"{where}.id")
         try:
-            spec = area_of_robot(rid, n_areas)
+            spec = area_of_robot(rid, area_count(n_areas))
         except KeyError:
             raise SchemaError(f"{where}.id {rid} is not a robot of the campus (robots are "
-                              f"{robots_text(n_areas)})") from None
+                              f"{robots_text(area_count(n_areas))})") from None
         if rid in ids:
             raise SchemaError(f"{where}.id: robot {rid} is listed twice in robots")
         ids.append(rid)

@@ -64,7 +64,9 @@ def cmd_net(args) -> int:
     from team.net import wire
     ds = open_dataset(args.dataset)
     rounds = args.rounds if args.rounds is not None else ds.frames
-    config = TeamConfig(team=tuple(args.team), period=args.period, seed=args.seed, rounds=rounds)
+    from team.commands.learn import dataset_areas
+    config = TeamConfig(team=tuple(args.team), period=args.period, seed=args.seed, rounds=rounds,
+                        areas=dataset_areas(ds))
     config.validate()
     from team.sources import DatasetSource
     DatasetSource(ds, config.team, rounds, loop=args.loop)  # the team and rounds fit the dataset (one line if not)

@@ -361,7 +361,7 @@ def gather(config: TeamConfig, dataset, loop: bool, work: Path, out: Path, launc
             dead[rid] = st.current.killed_at
     events = tuple(sorted((rnd, rid, "kill") for rid, rnd in dead.items()))
     config = TeamConfig(team=config.team, period=config.period, seed=config.seed, rounds=config.rounds,
-                        gng=config.gng, events=events)
+                        gng=config.gng, events=events, areas=config.areas)
     config.validate()
     streams = config.streams()
     robots = []

@@ -99,8 +99,11 @@ class NetRobot:
                  checkpoint_every: int = CHECKPOINT_EVERY, incarnation: int = 0, frame_skip: bool = False,
                  trace_every: int = 10, hold_at: int | None = None, start_timeout: float = START_TIMEOUT,
                  say=print):
+        # A net team has no blind robot: the campus is taken as large as its ids need (areas
+        # only places the blind robot's id; the launcher's result names the dataset's own).
         self.config = TeamConfig(team=tuple(team), period=period, seed=seed, rounds=rounds,
-                                 gng=GNGParams(skip_same_winner=True) if frame_skip else GNGParams())
+                                 gng=GNGParams(skip_same_winner=True) if frame_skip else GNGParams(),
+                                 areas=min(50, max(5, *team)) if team else 5)
         self.config.validate()
         if robot_id not in self.config.team:
             raise NetError(f"--id {robot_id} is not in --team {','.join(map(str, team))}: give one of the team's ids")
