@@ -13,7 +13,7 @@ the plan, the doors, openings and gate between neighbours, and the buildings, wh
 walls seen from outside are the campus's ``shells``). A campus of N areas (``--areas``) is
 made of blocks, translated copies of the five areas (sim.areas, sim.campus): each copy is
 its kind's ``Area`` class built from its own ``AreaSpec``, and every block after the first
-varies by its seed (the landmarks' places, the doors' texture, the lights' brightness, the
+varies by its seed (the landmarks' places, the corridors' textures, the lights' brightness, the
 parked cars), never in its plan.
 Only the invisible ground plane collides (with wheels and caster): walls and landmarks are
 visual, which keeps the physics cheap and a robot that strays is seen by the route checks
@@ -264,8 +264,8 @@ class CorridorA(Corridor):
 
     def build(self, body, rng):
         m = self.mjcf_model
-        floor = _texture(m, "tiles", repeat=(0.5, 0.5), uniform=True)
-        wall = _texture(m, "plaster", repeat=(0.4, 1), uniform=False)
+        floor = _texture(m, self.pick("tiles", "carpet"), repeat=(0.5, 0.5), uniform=True)
+        wall = _texture(m, self.pick("plaster", "panels"), repeat=(0.4, 1), uniform=False)
         door = _texture(m, self.pick("door_a", "door_b"))
         board = _texture(m, "notice_board")
         window = _texture(m, "window", emission=0.9)
@@ -294,8 +294,8 @@ class CorridorB(Corridor):
 
     def build(self, body, rng):
         m = self.mjcf_model
-        floor = _texture(m, "carpet", repeat=(1.0, 1.0), uniform=True)
-        wall = _texture(m, "panels", repeat=(0.5, 1), uniform=False)
+        floor = _texture(m, self.pick("carpet", "tiles"), repeat=(1.0, 1.0), uniform=True)
+        wall = _texture(m, self.pick("panels", "plaster"), repeat=(0.5, 1), uniform=False)
         door = _texture(m, self.pick("door_b", "door_a"))
         poster = _texture(m, "poster")
         vending = _texture(m, "vending", emission=0.6)
