@@ -166,22 +166,25 @@ def test_dataset_of_7_areas_is_deterministic_by_seed_and_split(dataset_7, tmp_pa
 def test_learn_on_7_areas_with_the_blind_robot_8(dataset_7, tmp_path, capsys):
     import json
 
-    res = run_cli("learn", dataset_7.path, "--team", "1-7", "--blind", "--period", "3", "--out", tmp_path / "run",
-                  "--quiet", "--no-figures")
-    assert res.returncode == 0, res.stderr
+    from team.cli import main
+
+    assert main(["learn", str(dataset_7.path), "--team", "1-7", "--blind", "--period", "3", "--out",
+                 str(tmp_path / "run"), "--quiet", "--no-figures"]) == 0
+    capsys.readouterr()
     result = json.loads((tmp_path / "run" / "result.json").read_text())
     assert [r["id"] for r in result["robots"]] == [1, 2, 3, 4, 5, 6, 7, 8]
     blind = [r for r in result["robots"] if r["blind"]]
     assert [(r["id"], r["area"]) for r in blind] == [(8, None)]
     assert result["config"]["areas"] == 7 and result["team"] == [1, 2, 3, 4, 5, 6, 7]
     assert (tmp_path / "run" / "robot8_memory.npz").is_file()
-    from team.cli import main
+    assert main(["rerun", str(tmp_path / "run"), "--out", str(tmp_path / "again"), "--quiet"]) == 0
+    capsys.readouterr()
+    for name in ("result.json", "robot8_memory.npz", "robot7_memory.npz"):
+        assert (tmp_path / "run" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
 
-    for team, words in (("1-9", "robot 8 is the blind robot of the campus of 7 areas"),
-                        ("1-7,9", "robot 9 is not in dataset")):
-        code = main(["learn", str(dataset_7.path), "--team", team, "--blind", "--out", str(tmp_path / "bad"),
-                     "--quiet"]) if team != "1-9" else main(["learn", str(dataset_7.path), "--team", team,
-                                                             "--out", str(tmp_path / "bad"), "--quiet"])
+    for options, words in ((["--team", "1-9"], "robot 8 is the blind robot of the campus of 7 areas"),
+                           (["--team", "1-7,9", "--blind"], "robot 9 is not in dataset")):
+        code = main(["learn", str(dataset_7.path), *options, "--out", str(tmp_path / "bad"), "--quiet"])
         lines = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(lines) == 1 and words in lines[0], lines
         assert not (tmp_path / "bad").exists()
