@@ -144,31 +144,40 @@ def bench_areas(n: int, ticks: int = 6) -> dict:
     every.geomgroup[:] = 1
     every.geomgroup[HIDDEN_GROUP] = 0
     out["drawn"] = float(np.mean([np.mean(g == 0) for g in sim.draw_groups.values()]))
-    physics = culled = full = 0.0
+    from sim.simulation import in_view
+
+    physics = 0.0
+    spent = {"all": 0.0, "areas": 0.0, "view": 0.0}
+    modes = tuple(spent)
+    in_sight = []
     for tick in range(ticks):
         for i, rid in enumerate(sim.robot_ids):
-            for k in range(2):  # culled first on even ticks, everything first on odd ones
-                draw_all = (k + tick) % 2 == 1
+            cam = sim._cam_ids[rid]
+            for k in range(3):  # the order rotates tick by tick
+                mode = modes[(k + tick) % 3]
                 start = time.perf_counter()
-                if draw_all:
+                if mode == "all":
                     sim.renderer.update_scene(sim.data, camera=f"robot{rid}/eye", scene_option=every)
                 else:
-                    sim.model.geom_group[:] = sim.draw_groups[rid]
+                    if mode == "areas":  # culled by area only (what each camera may ever see)
+                        sim.model.geom_group[:] = sim.draw_groups[rid]
+                    else:  # and by its view this tick (CampusSim.capture)
+                        drawn = sim.draw_masks[rid] & in_view(sim.model, sim.data, cam, sim._aspect)
+                        sim.model.geom_group[:] = np.where(drawn, 0, HIDDEN_GROUP)
+                        in_sight.append(float(np.mean(drawn)))
                     sim.renderer.update_scene(sim.data, camera=f"robot{rid}/eye", scene_option=sim.scene_option)
                     sim.model.geom_group[:] = sim._groups
                 sim.renderer.render()
-                spent = time.perf_counter() - start
-                if draw_all:
-                    full += spent
-                else:
-                    culled += spent
+                spent[mode] += time.perf_counter() - start
         start = time.perf_counter()
         sim.advance()
         physics += time.perf_counter() - start
     sim.close()
     out["physics_tick"] = physics / ticks
-    out["culled_tick"] = culled / ticks
-    out["all_tick"] = full / ticks
+    out["areas_tick"] = spent["areas"] / ticks
+    out["culled_tick"] = spent["view"] / ticks
+    out["all_tick"] = spent["all"] / ticks
+    out["in_sight"] = float(np.mean(in_sight))
     return out
 
 
@@ -180,10 +189,11 @@ def print_areas(ns) -> None:
               f"{r['compile_shared']:.2f} s with textures shared against {r['compile_copies']:.2f} s with a copy "
               f"per area); textures {nt_s} ({b_s / 2**20:.1f} MiB) against {nt_c} ({b_c / 2**20:.1f} MiB)")
         print(f"  one tick (0.1 s): physics and patrol control {r['physics_tick'] * 1e3:.1f} ms; rendering {n} cameras "
-              f"at 320x240 {r['culled_tick'] * 1e3:.0f} ms culled (each camera draws {100 * r['drawn']:.0f}% of the "
-              f"geoms on average) against {r['all_tick'] * 1e3:.0f} ms drawing every area "
-              f"({r['all_tick'] / r['culled_tick']:.2f}x); {r['culled_tick'] / n * 1e3:.2f} against "
-              f"{r['all_tick'] / n * 1e3:.2f} ms per frame; real time needs the tick under 100 ms")
+              f"at 320x240 {r['culled_tick'] * 1e3:.0f} ms culled by area and view ({100 * r['in_sight']:.0f}% of the "
+              f"geoms drawn on average), {r['areas_tick'] * 1e3:.0f} ms by area only ({100 * r['drawn']:.0f}%), "
+              f"{r['all_tick'] * 1e3:.0f} ms drawing every area: {r['all_tick'] / r['culled_tick']:.2f}x and "
+              f"{r['all_tick'] / r['areas_tick']:.2f}x; {r['culled_tick'] / n * 1e3:.2f} ms per frame culled against "
+              f"{r['all_tick'] / n * 1e3:.2f}; real time needs the tick under 100 ms")
 
 
 def main() -> int:

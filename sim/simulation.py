@@ -164,9 +164,17 @@ class CampusSim:
             self._groups = np.array(self.model.geom_group, copy=True)
             owners = geom_owners(self.model)
             self.draw_groups = {}
+            self.draw_masks = {}
             for rid in self.render_ids:
                 drawn = camera_geoms(self.model, self.data, owners, rid, self.campus.route(rid))
+                self.draw_masks[rid] = drawn
                 self.draw_groups[rid] = np.where(drawn, 0, HIDDEN_GROUP).astype(self._groups.dtype)
+            # Frustum culling tick by tick (geoms wholly outside a camera's view draw no pixel);
+            # not with shadows, where a geom out of view can cast one into it.
+            self.frustum = not cam.shadows
+            self._cam_ids = {rid: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, f"robot{rid}/eye")
+                             for rid in self.render_ids}
+            self._aspect = cam.width / cam.height
             self.renderer_name = renderer_string()
         self.tick = 0
         self._control_every = max(1, int(round(1.0 / (config.patrol.control_hz * config.timestep))))
@@ -205,7 +213,11 @@ class CampusSim:
         for rid in self.robot_ids:
             rgb = None
             if rid in self.render_ids:
-                self.model.geom_group[:] = self.draw_groups[rid]
+                if self.frustum:
+                    drawn = self.draw_masks[rid] & in_view(self.model, self.data, self._cam_ids[rid], self._aspect)
+                    self.model.geom_group[:] = np.where(drawn, 0, HIDDEN_GROUP)
+                else:
+                    self.model.geom_group[:] = self.draw_groups[rid]
                 try:
                     self.renderer.update_scene(self.data, camera=f"robot{rid}/eye", scene_option=self.scene_option)
                 finally:
@@ -275,6 +287,26 @@ def geom_owners(model) -> list:
         else:
             owners.append("lawn" if name == "lawn" else None)
     return owners
+
+
+def in_view(model, data, cam: int, aspect: float, margin: float = 0.05) -> np.ndarray:
+    """Per geom, whether its bounding sphere (grown by ``margin`` metres and 1%) reaches
+    into the view frustum of camera ``cam`` (MuJoCo's: looking along its -z, y up, ``fovy``
+    vertical, ``aspect`` width/height, near and far planes of the model's map); a geom not
+    in view draws no pixel, so leaving it out changes no picture."""
+    pos = np.asarray(data.cam_xpos[cam])
+    rot = np.asarray(data.cam_xmat[cam]).reshape(3, 3)
+    local = (np.asarray(data.geom_xpos) - pos) @ rot   # camera frame: x right, y up, -z forward
+    r = np.asarray(model.geom_rbound) * 1.01 + margin
+    depth = -local[:, 2]
+    extent = float(model.stat.extent)
+    near, far = float(model.vis.map.znear) * extent, float(model.vis.map.zfar) * extent
+    ty = math.tan(math.radians(float(model.cam_fovy[cam])) / 2)
+    tx = ty * aspect
+    ok = (depth + r >= near) & (depth - r <= far)
+    ok &= (np.abs(local[:, 0]) - depth * tx) / math.sqrt(1 + tx * tx) <= r
+    ok &= (np.abs(local[:, 1]) - depth * ty) / math.sqrt(1 + ty * ty) <= r
+    return ok
 
 
 def robot_geoms(model) -> np.ndarray:
