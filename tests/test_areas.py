@@ -133,6 +133,12 @@ def test_a_camera_outside_draws_the_next_blocks_exterior_in_range():
     assert not any(n.startswith(("corridor_a", "corridor_b", "passageway/")) for n in drawn)
     corridor = camera_geoms(model, data, owners, 7, campus.route(7))
     assert {names[g].split("/")[0] for g in np.flatnonzero(corridor)} == {"corridor_b_2", "robot7"}
+    from sim.simulation import in_view  # and, tick by tick, what lies in the camera's view
+
+    view = in_view(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "robot5/eye"), 4 / 3)
+    ahead = {names[g] for g in np.flatnonzero(road & view)}
+    assert 0 < len(ahead) < 0.7 * len(drawn) and "road/hedge_far" in ahead  # it starts facing east
+    assert "road/gatehouse" not in ahead and "road/gatehouse" in drawn      # behind it, at the west end
 
 
 @pytest.fixture(scope="module")
