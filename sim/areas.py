@@ -154,15 +154,15 @@ def render_groups(name: str) -> tuple[int, ...]:
 def area_of_robot(robot_id: int, n=None) -> AreaSpec:
     """The spec of the area robot ``robot_id`` patrols on a campus of ``n`` areas (None: any
     campus, robots 1..MAX_AREAS); KeyError naming the robots otherwise."""
+    import operator
+
     limit = MAX_AREAS if n is None else area_count(n)
-    if isinstance(robot_id, bool) or not isinstance(robot_id, (int,)) and not hasattr(robot_id, "__index__"):
-        raise KeyError(f"no robot {robot_id!r}: robots are {robots_text(n)}")
     try:
-        rid = int(robot_id)
-    except (TypeError, ValueError):
-        raise KeyError(f"no robot {robot_id!r}: robots are {robots_text(n)}") from None
-    if not 1 <= rid <= limit or rid != robot_id:
-        raise KeyError(f"no robot {robot_id!r}: robots are {robots_text(n)}")
+        rid = None if isinstance(robot_id, bool) else operator.index(robot_id)
+    except TypeError:
+        rid = None
+    if rid is None or not 1 <= rid <= limit:
+        raise KeyError(f"no robot {robot_id!r}: robots are {robots_text(limit)}")
     return _ALL[rid - 1]
 
 
