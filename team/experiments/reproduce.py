@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from common.files import write_json
-from sim.config import ROBOT_AREAS, ConfigError, SimConfig
+from sim.config import ConfigError, SimConfig
 from sim.simulation import lap_speeds
 from sim.dataset import DatasetError, open_dataset, record
 from team.experiments.report import write_report
@@ -88,7 +88,7 @@ def ensure_dataset(path: Path, frames: int, seed: int = 0, progress: bool = True
     config = SimConfig(seed=seed, frames=frames) if laps is None else SimConfig(seed=seed, frames=frames, laps=laps)
     try:
         ds = open_dataset(path)
-        if ds.manifest.get("config") == config.to_dict() and set(ds.robots) >= set(ROBOT_AREAS):
+        if ds.manifest.get("config") == config.to_dict() and set(ds.robots) >= set(config.robot_ids):
             for r in ds.robots:
                 ds.load(r)  # checksums
             return ds, 0.0
