@@ -52,3 +52,24 @@ def test_closing_a_farm_early_stops_its_processes():
     farm.close()
     assert all(not p.is_alive() for p in farm._procs)
     assert all(p.exitcode == 0 for p in farm._procs)  # stopped by the flag, not terminated
+
+
+def test_a_farm_renders_a_campus_of_more_areas_as_one_process_does():
+    # The config crosses to the processes as a dict: the campus of N areas must survive it.
+    from sim.simulation import CampusSim, preprocess
+
+    config = SimConfig(seed=2, frames=4, robots=(6, 7, 9), areas=9)
+    sim = CampusSim(config)
+    try:
+        expected = []
+        for _ in range(config.frames):
+            expected.append({f.robot: preprocess(f.rgb) for f in sim.capture()})
+            sim.advance()
+    finally:
+        sim.close()
+    with RenderFarm(config, jobs=2) as farm:
+        ticks = list(farm)
+    for tick, want in zip(ticks, expected, strict=True):
+        assert set(tick.frames) == {6, 7, 9}
+        for r in want:
+            np.testing.assert_array_equal(tick.frames[r], want[r])
