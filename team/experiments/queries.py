@@ -103,6 +103,15 @@ class NodePlaces:
         self.poses = training_poses
         self.posed = all(bool(np.all(np.isfinite(p))) for p in training_poses.values())
 
+    @classmethod
+    def prepared(cls, frames: dict, sq: dict, poses: dict) -> "NodePlaces":
+        """The same from frames already converted (float32 [N, 4800] in [0, 1]) and their
+        squared norms, as ``__init__`` computes them (a cache shares them between runs)."""
+        self = cls.__new__(cls)
+        self.frames, self.sq, self.poses = frames, sq, poses
+        self.posed = all(bool(np.all(np.isfinite(p))) for p in poses.values())
+        return self
+
     def of(self, robot) -> np.ndarray:
         mem = robot.memory
         weights = mem.weights_

@@ -1132,6 +1132,8 @@ def render_report(numbers: dict) -> str:
     L += nb.get("worth_markdown") or []  # section 9, rendered by team.experiments.worth from its numbers
     L += _differ_section(nb)
     L.append("## Time of each stage\n")
+    L.append("The datasets, `runs (wall)` and the report in wall-clock seconds; every stage's runs "
+             "(they share one pool of workers, so their wall times overlap) in CPU seconds.\n")
     L.append("| stage | seconds |")
     L.append("|---|---|")
     for k, v in nb["timings"].items():

@@ -27,7 +27,7 @@ from sim.config import ROBOT_AREAS, ConfigError, SimConfig
 from sim.simulation import lap_speeds
 from sim.dataset import DatasetError, open_dataset, record
 from team.experiments.report import write_report
-from team.experiments.sweep import RunSpec, SweepError, grid_specs, prepare_out, run_specs, team_of, write_tables
+from team.experiments.sweep import RunPool, RunSpec, SweepError, grid_specs, prepare_out, run_groups, team_of, write_tables
 from team.experiments.worth import render_worth, worth_numbers
 
 PAPER_TEAMS = (2, 3, 4, 5)
@@ -197,25 +197,28 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
             timings["one-pass datasets"] += t
     ds = training[0]
 
-    def on_datasets(stage, specs, datasets):
-        done = {}
-        for k, dset in datasets.items():
-            desc = stage if len(datasets) == 1 else f"{stage} (dataset {k + 1} of {len(datasets)})"
-            done.update(run_specs(dset, out, [s for s in specs if s.tags.get("dataset", 0) == k], jobs=jobs,
-                                  progress=progress, desc=desc, engine=engine))
-        return done
-
     stages = [("grid", runs["grid"], training), ("fine sweep", runs["fine"], training),
               ("blind and figures", runs["showcase"] + runs["blind_seeds"], {0: ds}),
               ("study", runs["study"], {0: ds}), ("death and join", runs["deaths"] + runs["joins"], training),
               ("one-pass grid", runs["one_pass"], one_pass)]
-    results = {}
+    # Every stage's runs go to one pool at once, the costliest first (the workers start and
+    # read each dataset once, and no stage waits for another's last run); each stage is
+    # timed by the CPU seconds of its runs, the whole by the wall clock.
+    groups = {}
     for stage, specs, datasets in stages:
-        if not specs:
-            continue
-        start = time.perf_counter()
-        results.update(on_datasets(stage, specs, datasets))
-        timings[stage] = time.perf_counter() - start
+        for k, dset in datasets.items():
+            mine = [s for s in specs if s.tags.get("dataset", 0) == k]
+            if mine:
+                groups.setdefault(str(dset.path), (dset, []))[1].extend(mine)
+    cpu = {}
+    start = time.perf_counter()
+    with RunPool(jobs) as pool:
+        results = run_groups(out, list(groups.values()), jobs=jobs, progress=progress, desc="runs", engine=engine,
+                             pool=pool, cpu=cpu)
+    for stage, specs, _ in stages:
+        if specs:
+            timings[stage] = sum(cpu.get(s.name, 0.0) for s in specs)  # CPU seconds of the stage's runs
+    timings["runs (wall)"] = time.perf_counter() - start
     write_tables(out, results, runs["grid"])
     write_tables(out, results, runs["fine"], prefix="fine_sweep_")
     start = time.perf_counter()
@@ -224,6 +227,6 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
     write_report(out, ds, scale, results, grid=runs["grid"], fine=runs["fine"], showcase=showcase,
                  blind=[showcase[1]] + runs["blind_seeds"], study=runs["study"], timings=timings, name=name,
                  worth=worth, worth_markdown=render_worth(worth), datasets=len(training))
-    timings["figures and report"] = time.perf_counter() - start
+    timings["worth, figures and report"] = time.perf_counter() - start
     write_json(out / "timings.json", {k: round(v, 2) for k, v in timings.items()}, sort_keys=False)
     return out

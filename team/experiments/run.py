@@ -24,7 +24,9 @@ run, and an earlier run in its place is replaced only by a complete new one.
 
 from __future__ import annotations
 
+import copy
 import json
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,6 +100,71 @@ class AppearanceReference:
         return [self.areas[k] for k in nearest], rms
 
 
+class RunCache:
+    """What the runs of one process on the same datasets share (team.experiments.sweep keeps
+    one per worker): each dataset's appearance reference and node-place frames, built once
+    instead of once per run, and the no-sharing baseline of runs that differ only in their
+    period (the lone memories never see a keyframe, so the period cannot change them: they
+    are learned by the first such run and reused, with their query measures, by the
+    others). Only values that a run would compute identically are kept; ``limit`` bounds
+    how many datasets' frames are held."""
+
+    def __init__(self, limit: int = 2):
+        self.limit = limit
+        self._frames = OrderedDict()      # dataset identity -> {robot: (float32 frames, squared norms)}
+        self._references = OrderedDict()  # (identity, robots, areas) -> AppearanceReference
+        self.lone = {}                    # key -> (NoSharing, its query measures)
+
+    @staticmethod
+    def _identity(source):
+        return getattr(getattr(source, "dataset", None), "identity", None) if source.kind == "dataset" else None
+
+    def _lru(self, table: OrderedDict, key, make, limit: int):
+        if key in table:
+            table.move_to_end(key)
+            return table[key]
+        value = table[key] = make()
+        while len(table) > limit:
+            table.popitem(last=False)
+        return value
+
+    def reference(self, source, area_names: dict) -> AppearanceReference:
+        identity = self._identity(source)
+        if identity is None:
+            return AppearanceReference(source.recorded(), area_names)
+        recorded = source.recorded()
+        key = (identity, tuple(sorted(recorded)), tuple(sorted((k, v) for k, v in area_names.items() if k in recorded)))
+        # Four team sizes per dataset, kept for ``limit`` datasets.
+        return self._lru(self._references, key, lambda: AppearanceReference(recorded, area_names), 4 * self.limit)
+
+    def places(self, source) -> NodePlaces:
+        identity = self._identity(source)
+        if identity is None:
+            return NodePlaces(source.recorded(), source.poses())
+        frames = self._lru(self._frames, identity, dict, self.limit)
+        for r, f in source.recorded().items():
+            if r not in frames:  # exactly NodePlaces' own conversion, robot by robot
+                f32 = f.reshape(len(f), -1).astype(np.float32) / np.float32(255.0)
+                frames[r] = (f32, np.einsum("ij,ij->i", f32, f32))
+        mine = {r: frames[r] for r in source.recorded()}
+        return NodePlaces.prepared({r: v[0] for r, v in mine.items()}, {r: v[1] for r, v in mine.items()},
+                                   source.poses())
+
+
+def lone_key(config: TeamConfig, source, queries, extra=()) -> str | None:
+    """The key under which a run's no-sharing baseline may be shared with other runs: its
+    config but the period, the dataset and the query set; None when it must be learned in
+    the run (a run with events: who is alive when depends on nothing but the events, but
+    such runs are not repeated over periods)."""
+    identity = RunCache._identity(source)
+    if identity is None or queries is None or config.events:
+        return None
+    d = config.to_dict()
+    d.pop("period")
+    return json.dumps([d, identity, queries.dataset.identity, queries.stride, sorted(source.recorded()),
+                       getattr(source, "loop", None), list(extra)], sort_keys=True)
+
+
 def provenance_area(source: str, area_names: dict = ROBOT_AREAS) -> str:
     if source == NOISE_SOURCE:
         return NOISE_SOURCE
@@ -145,7 +212,7 @@ def check_run_dir(out, replace: bool, option: str = "--out") -> str:
 
 def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOptions(), progress: bool = True,
              extra: dict | None = None, replace: bool = True, owned: bool = False, queries=None,
-             query_every: int = QUERY_EVERY) -> dict:
+             query_every: int = QUERY_EVERY, cache: RunCache | None = None, share_lone: str | None = None) -> dict:
     """Run the team on ``source`` and write everything into ``out``; returns the result.
 
     With ``queries`` (a :class:`team.experiments.queries.QuerySet`), the result gains
@@ -154,7 +221,12 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
 
     ``replace`` lets a complete earlier run at ``out`` be replaced; ``owned`` says that
     ``out`` lies in this program's own output (a sweep's ``runs/``), where whatever is
-    there (a damaged or mismatched run) is replaced once the new run is complete."""
+    there (a damaged or mismatched run) is replaced once the new run is complete.
+
+    ``cache`` (a :class:`RunCache`) shares per-dataset work between the runs of a process;
+    with ``share_lone`` (a :func:`lone_key`), the no-sharing baseline is taken from the
+    cache when an earlier run of that key learned it, and put there otherwise. Neither
+    changes anything the run writes."""
     out = Path(out)
     if not owned:
         check_run_dir(out, replace=replace)
@@ -166,23 +238,30 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     composition = CompositionTrace(config, options.trace_every) if options.log_messages else None
     query_trace = (QueryTrace(queries, query_every, [r for r, _, _ in config.events]) if queries is not None
                    else None)
-    no_sharing = NoSharing(config) if queries is not None else None
+    lone = cache.lone.get(share_lone) if cache is not None and share_lone is not None else None
+    no_sharing = (lone[0] if lone is not None else NoSharing(config)) if queries is not None else None
     central = CentralMemory(config) if options.central else None
-    observers += [o for o in (flows, log, composition, query_trace, no_sharing, central) if o is not None]
+    observers += [o for o in (flows, log, composition, query_trace, no_sharing if lone is None else None, central)
+                  if o is not None]
     spec = config.comms_spec()
     places = source.places(walls=spec.walls) if spec is not None else None
     team = Team(config, observers=observers, places=places)
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
-    result = {**run_result(config, options, source, team.robots, trace, bandwidth, team.bus.sent),
+    result = {**run_result(config, options, source, team.robots, trace, bandwidth, team.bus.sent, cache=cache),
               **({"links": team.bus.summary()} if spec is not None else {}),
               **(extra or {})}
     if central is not None:
         result["central"] = {"nodes": central.asker.memory.n_nodes_, "keyframes_received": central.received,
                              "composition": _composition(central.asker)}
     if queries is not None:
-        places = NodePlaces(source.recorded(), source.poses())
-        result["queries"] = {**measure(team, queries, places), "every": query_every,
-                             "no_sharing": memory_measures(no_sharing.askers(team), queries, places)}
+        places = cache.places(source) if cache is not None else NodePlaces(source.recorded(), source.poses())
+        if lone is not None:
+            lone_measures = copy.deepcopy(lone[1])
+        else:
+            lone_measures = memory_measures(no_sharing.askers(team), queries, places)
+            if cache is not None and share_lone is not None:
+                cache.lone[share_lone] = (no_sharing, copy.deepcopy(lone_measures))
+        result["queries"] = {**measure(team, queries, places), "every": query_every, "no_sharing": lone_measures}
         if central is not None:
             result["queries"]["central"] = memory_measures([central.asker], queries, places)["robots"][CENTRAL]
         result["query_trace"] = query_trace.trace
@@ -210,14 +289,16 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
 
 
 def run_result(config: TeamConfig, options: RunOptions, source, robots, trace: ShareTrace, bandwidth: Bandwidth,
-               keyframes_sent: int) -> dict:
+               keyframes_sent: int, cache: RunCache | None = None) -> dict:
     """A run's result.json without its optional parts: the team, each robot's summary and
     the share measures from the memories of ``robots`` (team.team.Robot), the trace and the
     bandwidth. Written by ``run_team`` and by ``net`` (team.net.launcher), so both give the
     same result for the same memories."""
     # The areas by robot: the campus's, or an imported dataset's own names (sim.importer).
     area_names = {**ROBOT_AREAS, **getattr(source, "areas", {})}
-    reference = AppearanceReference(source.recorded(), area_names)  # built once, used for every robot
+    # Built once, used for every robot (and, with a cache, for every run on the dataset).
+    reference = (cache.reference(source, area_names) if cache is not None
+                 else AppearanceReference(source.recorded(), area_names))
     summaries = [robot_summary(r, trace, reference, area_names) for r in robots]
     means = team_shares(robots)
     return {
@@ -355,4 +436,4 @@ def check_result(result, path) -> None:
              f"must be a number, got {v!r}")
 
 
-__all__ = ["run_team", "load_result", "check_result", "RunOptions", "FLOW_KEYS"]
+__all__ = ["run_team", "load_result", "check_result", "RunOptions", "RunCache", "lone_key", "FLOW_KEYS"]

@@ -27,6 +27,7 @@ import re
 import shutil
 import signal
 import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -39,7 +40,7 @@ from common.files import check_output_dir, write_csv, write_json
 from memory import GNGParams
 from sim.dataset import open_dataset
 from team.experiments.queries import QUERY_EVERY, QUERY_STRIDE, QuerySet
-from team.experiments.run import RESULT_FORMAT_VERSION, RunOptions, load_result, run_team
+from team.experiments.run import RESULT_FORMAT_VERSION, RunCache, RunOptions, load_result, lone_key, run_team
 from team.sources import DatasetSource
 from team.messages import DEFAULT_STRATEGY
 from team.strategies import DIGEST_EVERY, STRATEGIES
@@ -202,17 +203,65 @@ def _queries(spec: RunSpec, ds, where: dict):
     return _QUERIES[key]
 
 
-def execute(dataset_path: str, spec: RunSpec, run_dir: str, where: dict | None = None) -> dict:
+_CACHE = RunCache()  # per worker process: what runs on the same datasets share (team.experiments.run)
+
+
+def execute(dataset_path: str, spec: RunSpec, run_dir: str, where: dict | None = None, share: bool = False) -> dict:
     """Run one spec (in a worker process); returns its result. ``where`` maps a dataset's
     path (the training one, the query one) to where this process reads it, when it reads a
-    copy (a dask worker without shared storage); the result records the given paths."""
+    copy (a dask worker without shared storage); the result records the given paths.
+    ``share``: the no-sharing baseline may come from (or go to) the process's cache, for
+    the other runs of a bundle (:func:`execute_bundle`)."""
     where = where or {}
     ds = _dataset(where.get(dataset_path, dataset_path))
     source = DatasetSource(ds, spec.team, spec.rounds, loop=spec.loop)
     record = dataset_record(ds, spec.loop, path=dataset_path if dataset_path in where else None)
-    return run_team(spec.config(), source, Path(run_dir), options=spec.options(), progress=False, owned=True,
-                    extra={"spec": spec.to_dict(), "dataset": record},
-                    queries=_queries(spec, ds, where), query_every=spec.query_every)
+    queries = _queries(spec, ds, where)
+    config = spec.config()
+    return run_team(config, source, Path(run_dir), options=spec.options(), progress=False, owned=True,
+                    extra={"spec": spec.to_dict(), "dataset": record}, queries=queries,
+                    query_every=spec.query_every, cache=_CACHE,
+                    share_lone=lone_key(config, source, queries, extra=(spec.query_every,)) if share else None)
+
+
+def execute_bundle(dataset_path: str, specs, run_dirs, where: dict | None = None) -> list:
+    """Run the specs of a bundle (:func:`bundles`: runs that differ only in their period)
+    one after another in this process, the first learning the no-sharing baseline that the
+    others reuse; returns [(result, CPU seconds)] in order."""
+    out = []
+    try:
+        for spec, run_dir in zip(specs, run_dirs):
+            start = time.process_time()
+            result = execute(dataset_path, spec, run_dir, where=where, share=len(specs) > 1)
+            out.append((result, time.process_time() - start))
+    finally:
+        _CACHE.lone.clear()  # a bundle's baseline is no other bundle's
+    return out
+
+
+def _bundle_key(spec: RunSpec) -> str | None:
+    """Runs with the same key differ only in their period, so their no-sharing baselines
+    are the same memories (None: a run that learns its own, without queries or with events)."""
+    if spec.queries is None or spec.events:
+        return None
+    d = spec.to_dict()
+    for key in ("name", "tags", "period"):
+        d.pop(key)
+    return json.dumps(d, sort_keys=True)
+
+
+def bundles(todo) -> list:
+    """``todo`` grouped into bundles of runs that share a no-sharing baseline (each other
+    run alone), the costliest bundle first, each bundle's costliest run first."""
+    groups, alone = {}, []
+    for spec in todo:
+        key = _bundle_key(spec)
+        if key is None:
+            alone.append([spec])
+        else:
+            groups.setdefault(key, []).append(spec)
+    out = [sorted(g, key=_cost) for g in groups.values()] + alone
+    return sorted(out, key=lambda g: sum(_cost(s) for s in g))
 
 
 # ------------------------------------------------------------------ the runner
@@ -258,40 +307,70 @@ def _alive(pid: int) -> bool:
 
 
 def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: str = "runs",
-              engine=None) -> dict:
+              engine=None, pool: "RunPool | None" = None, cpu: dict | None = None) -> dict:
     """Run every spec not already complete under ``out/runs``; results by spec name.
 
-    ``engine`` None runs them on ``jobs`` local processes; a
-    :class:`team.experiments.engine.DaskEngine` sends them to its dask cluster."""
+    ``engine`` None runs them on ``jobs`` local processes (``pool``, a :class:`RunPool`
+    kept open across calls, or one made for this call); a
+    :class:`team.experiments.engine.DaskEngine` sends them to its dask cluster. ``cpu``, if
+    given, receives the CPU seconds of each run done here (local processes only)."""
+    return run_groups(out, [(ds, specs)], jobs=jobs, progress=progress, desc=desc, engine=engine, pool=pool,
+                      cpu=cpu)
+
+
+def run_groups(out: Path, groups, jobs: int = 2, progress: bool = True, desc: str = "runs", engine=None,
+               pool: "RunPool | None" = None, cpu: dict | None = None) -> dict:
+    """:func:`run_specs` for several datasets at once: ``groups`` is [(dataset, specs)].
+    On local processes every run of every group goes to one pool, the costliest first, so
+    that no group waits for another's last run."""
     out = Path(out)
-    names = [s.name for s in specs]
+    names = [s.name for _, specs in groups for s in specs]
     if len(set(names)) != len(names):
         raise SweepError("two runs of the sweep have the same name: a setting is listed twice")
-    sha = ds.identity
-    query_sha = {q: open_dataset(q).identity for q in {s.queries for s in specs} - {None}}
-    results, todo = {}, []
-    for spec in specs:
-        done = load_result(out / "runs" / spec.name)
-        if done is not None and _recorded_identity(done) == _identity(spec, sha, query_sha.get(spec.queries)):
-            results[spec.name] = done
-        else:
-            todo.append(spec)
-    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="run", disable=not progress,
+    results, work = {}, []
+    for ds, specs in groups:
+        sha = ds.identity
+        query_sha = {q: open_dataset(q).identity for q in {s.queries for s in specs} - {None}}
+        todo = []
+        for spec in specs:
+            done = load_result(out / "runs" / spec.name)
+            if done is not None and _recorded_identity(done) == _identity(spec, sha, query_sha.get(spec.queries)):
+                results[spec.name] = done
+            else:
+                todo.append(spec)
+        work.append((ds, todo))
+    bar = tqdm(total=len(names), initial=len(results), desc=desc, unit="run", disable=not progress,
                dynamic_ncols=True, leave=False)
     try:
-        if engine is not None and todo:
-            todo.sort(key=_cost)
-            engine.run(ds, out, todo, results, bar)
+        if engine is not None:
+            for ds, todo in work:
+                if todo:
+                    todo.sort(key=_cost)
+                    engine.run(ds, out, todo, results, bar)
         elif jobs <= 1:
-            for spec in todo:
-                results[spec.name] = execute(str(ds.path), spec, str(out / "runs" / spec.name))
-                bar.update(1)
-        elif todo:
-            todo.sort(key=_cost)
-            _run_pool(ds, out, todo, jobs, results, bar)
+            for ds, todo in work:
+                for bundle in bundles(todo):
+                    done = execute_bundle(str(ds.path), bundle, [str(out / "runs" / s.name) for s in bundle])
+                    _collect(bundle, done, results, cpu, bar)
+        elif any(todo for _, todo in work):
+            tasks = sorted(((ds, b) for ds, todo in work for b in bundles(todo)),
+                           key=lambda t: sum(_cost(s) for s in t[1]))
+            if pool is not None:
+                pool.run(out, tasks, results, bar, cpu)
+            else:
+                with RunPool(jobs) as own:
+                    own.run(out, tasks, results, bar, cpu)
     finally:
         bar.close()
     return results
+
+
+def _collect(bundle, done, results: dict, cpu: dict | None, bar) -> None:
+    for spec, (result, seconds) in zip(bundle, done):
+        results[spec.name] = result
+        if cpu is not None:
+            cpu[spec.name] = seconds
+    bar.update(len(bundle))
 
 
 def _cost(spec: RunSpec) -> float:
@@ -299,30 +378,63 @@ def _cost(spec: RunSpec) -> float:
     return -spec.rounds * len(spec.team) * (1 + (len(spec.team) - 1) / spec.period)
 
 
-def _run_pool(ds, out: Path, todo, jobs: int, results: dict, bar) -> None:
-    # The workers start with Ctrl-C ignored (an ignored signal stays ignored through exec;
-    # a blocked one does not stay blocked), so a Ctrl-C to the process group while one is
-    # still starting cannot kill it half-way through Python's start-up. The main process
-    # ignores Ctrl-C only while it spawns them.
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-    try:
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
-                                   initializer=_die_with_parent, initargs=(os.getpid(),))
-        pending = {pool.submit(execute, str(ds.path), s, str(out / "runs" / s.name)): s for s in todo}
-    finally:
-        if main:
-            signal.signal(signal.SIGINT, previous)
-    try:
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                spec = pending.pop(fut)
-                results[spec.name] = fut.result()
-                bar.update(1)
-    except BaseException:
-        # Stop now: no queued run starts, and the running ones are ended (their staged
-        # directories are hidden and removed by the next sweep).
+class RunPool:
+    """The local worker processes of a sweep, kept open across :func:`run_specs` calls
+    (``reproduce`` runs every stage on one pool: the workers start, import and read each
+    dataset once). Started on first use; closed on leaving the ``with`` block. A failure
+    or Ctrl-C while it runs stops every worker at once and closes the pool."""
+
+    def __init__(self, jobs: int):
+        self.jobs = jobs
+        self._pool = None
+
+    def __enter__(self) -> "RunPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def _start(self) -> ProcessPoolExecutor:
+        # The workers start with Ctrl-C ignored (an ignored signal stays ignored through exec;
+        # a blocked one does not stay blocked), so a Ctrl-C to the process group while one is
+        # still starting cannot kill it half-way through Python's start-up. The main process
+        # ignores Ctrl-C only while it spawns them (they are spawned when the first run is
+        # submitted).
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=mp.get_context("spawn"),
+                                             initializer=_die_with_parent, initargs=(os.getpid(),))
+        return self._pool
+
+    def run(self, out: Path, tasks, results: dict, bar, cpu: dict | None = None) -> None:
+        """Run ``tasks`` ([(dataset, bundle of specs)], in this order) on the pool."""
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            pool = self._start()
+            pending = {pool.submit(execute_bundle, str(ds.path), bundle,
+                                   [str(out / "runs" / s.name) for s in bundle]): bundle for ds, bundle in tasks}
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    bundle = pending.pop(fut)
+                    _collect(bundle, fut.result(), results, cpu, bar)
+        except BaseException:
+            del pending
+            self.abort()
+            raise
+
+    def abort(self) -> None:
+        """Stop now: no queued run starts, and the running ones are ended (their staged
+        directories are hidden and removed by the next sweep)."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
         processes = list(getattr(pool, "_processes", {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
         for p in processes:
@@ -333,10 +445,8 @@ def _run_pool(ds, out: Path, todo, jobs: int, results: dict, bar) -> None:
         pool.shutdown(wait=True)  # the workers are gone: this only closes the pool's queues
         # Drop the pool now, not at exit: its queues' semaphores are released when it is
         # collected (the traceback would keep it alive until the interpreter exits).
-        del pool, processes, pending
+        del pool, processes
         gc.collect()
-        raise
-    pool.shutdown(wait=True)
 
 
 # ------------------------------------------------------------------ tables
