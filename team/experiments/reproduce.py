@@ -99,6 +99,57 @@ def ensure_dataset(path: Path, frames: int, seed: int = 0, progress: bool = True
     return open_dataset(path), time.perf_counter() - start
 
 
+def _reusable(path: Path, config: SimConfig) -> bool:
+    """Whether ``path`` holds a valid dataset of that recording (ensure_dataset's test)."""
+    try:
+        ds = open_dataset(path)
+        if ds.manifest.get("config") == config.to_dict() and set(ds.robots) >= set(ROBOT_AREAS):
+            for r in ds.robots:
+                ds.load(r)  # checksums
+            return True
+    except DatasetError:
+        pass
+    return False
+
+
+def _record_one(config: SimConfig, path: str) -> float:
+    """A pool worker's recording: all the cameras in this one process; its CPU seconds."""
+    start = time.process_time()
+    record(config, Path(path), jobs=1, force=True, progress=False)
+    return time.process_time() - start
+
+
+def record_datasets(recordings, pool=None, progress: bool = True):
+    """Record each ``(key, directory, SimConfig)`` of ``recordings`` that is not already
+    there (as :func:`ensure_dataset` would); yields (key, seconds) per recording, 0.0 for
+    one reused. With ``pool`` (a :class:`team.experiments.sweep.RunPool`), each recording
+    runs on one worker, the longest first, and the seconds are its CPU seconds; without,
+    one after another as ``robot-team dataset`` records (its wall seconds). The frames are
+    the same either way (each process runs all the physics)."""
+    todo = []
+    for key, path, config in recordings:
+        if _reusable(path, config):
+            yield key, 0.0
+        else:
+            todo.append((key, path, config))
+    if pool is None or len(todo) < 2:
+        for key, path, config in todo:
+            yield key, ensure_dataset(path, config.frames, seed=config.seed, progress=progress, laps=config.laps)[1]
+        return
+    from tqdm import tqdm
+
+    todo.sort(key=lambda t: -t[2].frames * len(t[2].robots))
+    done = []
+    bar = tqdm(total=len(todo), desc="datasets", unit="dataset", disable=not progress, dynamic_ncols=True,
+               leave=False)
+    try:
+        pool.call([(_record_one, (config, str(path)), key) for key, path, config in todo],
+                  lambda key, seconds: (done.append((key, seconds)), bar.update(1)))
+    finally:
+        bar.close()
+    yield from done
+
+
 def ensure_training_datasets(out: Path, count: int, first_seed: int, frames: int, progress: bool = True):
     """``count`` training datasets of ``frames`` frames in ``out`` (``training_dirs``), each
     with its held-out query dataset of half as many, reused when already recorded: returns
@@ -184,35 +235,44 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
         engine.start()
     runs = plan(scale, out)
     timings = {"dataset": 0.0, "more training datasets": 0.0, "query datasets": 0.0, "one-pass datasets": 0.0}
-    training, one_pass = {}, {}
+    recordings = []  # (timing key, directory, config)
     for d in dataset_dirs(scale):
         k = d["index"]
-        training[k], t = ensure_dataset(out / d["train"], scale.frames, seed=d["seed"], progress=progress)
-        timings["dataset" if k == 0 else "more training datasets"] += t
-        _, t = ensure_dataset(out / d["queries"], scale.query_frames, seed=d["query_seed"], progress=progress)
-        timings["query datasets"] += t
+        recordings.append(("dataset" if k == 0 else "more training datasets", out / d["train"],
+                           SimConfig(seed=d["seed"], frames=scale.frames)))
+        recordings.append(("query datasets", out / d["queries"], SimConfig(seed=d["query_seed"],
+                                                                            frames=scale.query_frames)))
         if scale.one_pass:
-            one_pass[k], t = ensure_dataset(out / d["one_pass"], scale.frames, seed=d["seed"], laps=1.0,
-                                            progress=progress)
-            timings["one-pass datasets"] += t
-    ds = training[0]
-
-    stages = [("grid", runs["grid"], training), ("fine sweep", runs["fine"], training),
-              ("blind and figures", runs["showcase"] + runs["blind_seeds"], {0: ds}),
-              ("study", runs["study"], {0: ds}), ("death and join", runs["deaths"] + runs["joins"], training),
-              ("one-pass grid", runs["one_pass"], one_pass)]
-    # Every stage's runs go to one pool at once, the costliest first (the workers start and
-    # read each dataset once, and no stage waits for another's last run); each stage is
-    # timed by the CPU seconds of its runs, the whole by the wall clock.
-    groups = {}
-    for stage, specs, datasets in stages:
-        for k, dset in datasets.items():
-            mine = [s for s in specs if s.tags.get("dataset", 0) == k]
-            if mine:
-                groups.setdefault(str(dset.path), (dset, []))[1].extend(mine)
-    cpu = {}
-    start = time.perf_counter()
+            recordings.append(("one-pass datasets", out / d["one_pass"],
+                               SimConfig(seed=d["seed"], frames=scale.frames, laps=1.0)))
+    # One pool of workers for everything: the missing datasets are recorded first, each by
+    # one worker (two recordings at once cost less than one on two processes, which both run
+    # the physics), then every stage's runs go to the same workers at once, the costliest
+    # first (the workers start and read each dataset once, and no stage waits for another's
+    # last run). Each stage is timed by the CPU seconds of its runs or recordings, the whole
+    # by the wall clock.
     with RunPool(jobs) as pool:
+        start = time.perf_counter()
+        for key, seconds in record_datasets(recordings, pool if engine is None and jobs > 1 else None,
+                                            progress=progress):
+            timings[key] += seconds
+        timings["datasets (wall)"] = time.perf_counter() - start
+        training = {d["index"]: open_dataset(out / d["train"]) for d in dataset_dirs(scale)}
+        one_pass = ({d["index"]: open_dataset(out / d["one_pass"]) for d in dataset_dirs(scale)}
+                    if scale.one_pass else {})
+        ds = training[0]
+        stages = [("grid", runs["grid"], training), ("fine sweep", runs["fine"], training),
+                  ("blind and figures", runs["showcase"] + runs["blind_seeds"], {0: ds}),
+                  ("study", runs["study"], {0: ds}), ("death and join", runs["deaths"] + runs["joins"], training),
+                  ("one-pass grid", runs["one_pass"], one_pass)]
+        groups = {}  # by dataset: every stage's runs on it
+        for stage, specs, datasets in stages:
+            for k, dset in datasets.items():
+                mine = [s for s in specs if s.tags.get("dataset", 0) == k]
+                if mine:
+                    groups.setdefault(str(dset.path), (dset, []))[1].extend(mine)
+        cpu = {}
+        start = time.perf_counter()
         results = run_groups(out, list(groups.values()), jobs=jobs, progress=progress, desc="runs", engine=engine,
                              pool=pool, cpu=cpu)
     for stage, specs, _ in stages:

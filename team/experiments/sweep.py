@@ -409,12 +409,18 @@ class RunPool:
 
     def run(self, out: Path, tasks, results: dict, bar, cpu: dict | None = None) -> None:
         """Run ``tasks`` ([(dataset, bundle of specs)], in this order) on the pool."""
+        calls = [(execute_bundle, (str(ds.path), bundle, [str(out / "runs" / s.name) for s in bundle]), bundle)
+                 for ds, bundle in tasks]
+        self.call(calls, lambda bundle, done: _collect(bundle, done, results, cpu, bar))
+
+    def call(self, calls, on_done) -> None:
+        """Call each ``(function, args, key)`` of ``calls`` on the pool (submitted in this
+        order); ``on_done(key, value)`` as each returns. The first failure stops the pool."""
         main = threading.current_thread() is threading.main_thread()
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
         try:
             pool = self._start()
-            pending = {pool.submit(execute_bundle, str(ds.path), bundle,
-                                   [str(out / "runs" / s.name) for s in bundle]): bundle for ds, bundle in tasks}
+            pending = {pool.submit(fn, *args): key for fn, args, key in calls}
         finally:
             if main:
                 signal.signal(signal.SIGINT, previous)
@@ -422,8 +428,8 @@ class RunPool:
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    bundle = pending.pop(fut)
-                    _collect(bundle, fut.result(), results, cpu, bar)
+                    key = pending.pop(fut)
+                    on_done(key, fut.result())
         except BaseException:
             del pending
             self.abort()
