@@ -2,6 +2,7 @@
 by the runs of a bundle, the per-dataset caches of a worker, one pool for many datasets."""
 
 import json
+from dataclasses import replace
 
 import team.experiments.run as run_module
 import team.experiments.sweep as sweep
@@ -23,7 +24,7 @@ class _Counting(run_module.NoSharing):
 def test_a_bundle_reuses_the_no_sharing_baseline_and_writes_what_separate_runs_write(
         small_dataset, query_dataset, tmp_path, monkeypatch):
     specs = grid_specs((3,), (5, 15, 40), 1, 200, queries=str(query_dataset.path), central=True)
-    assert [len(b) for b in bundles(specs)] == [3]  # periods only differ: one bundle
+    assert [(mode, len(b)) for mode, b in bundles(specs)] == [("lone", 3)]  # periods only differ: one bundle
     monkeypatch.setattr(run_module, "NoSharing", _Counting)
     bundled = run_specs(small_dataset, tmp_path / "bundled", specs, jobs=1, progress=False)
     assert _Counting.made == 1  # learned once, by the bundle's first run, reused by the two others
@@ -47,7 +48,29 @@ def test_runs_with_events_or_without_queries_are_not_bundled(small_dataset, quer
     plain = grid_specs((2,), (5, 15), 1, 200)
     events = [s.__class__(**{**s.__dict__, "events": ((100, 1, "kill"),)})
               for s in grid_specs((2,), (5, 15), 1, 200, queries=str(query_dataset.path))]
-    assert sorted(len(b) for b in bundles(plain + events)) == [1, 1, 1, 1]
+    assert sorted(len(b) for _, b in bundles(plain + events)) == [1, 1, 1, 1]
+
+
+def test_shorter_runs_read_off_a_longer_one_are_the_separate_runs(small_dataset, tmp_path, monkeypatch):
+    # The study's lengths: the recording's own length, then the patrol looped (200 frames).
+    specs = [replace(s, instrument=True) for s in
+             grid_specs((3,), (5,), 1, 100, prefix="L100") + grid_specs((3,), (5,), 1, 200, prefix="L200")
+             + grid_specs((3,), (5,), 1, 600, prefix="L600", loop=True)]
+    # 205 is not a multiple of the trace interval (10): it runs alone.
+    specs.append(replace(grid_specs((3,), (5,), 1, 205, prefix="L205", loop=True)[0], instrument=True))
+    plan = bundles(specs)
+    assert sorted((mode, [s.rounds for s in b]) for mode, b in plan) == [("lone", [205]), ("prefix", [600, 200, 100])]
+    read = run_specs(small_dataset, tmp_path / "read", specs, jobs=1, progress=False)
+    monkeypatch.setattr(sweep, "_CACHE", None)
+    for spec in specs:
+        plain = execute(str(small_dataset.path), spec, str(tmp_path / "plain" / spec.name))
+        assert json.dumps(plain, sort_keys=True) == json.dumps(read[spec.name], sort_keys=True), spec.name
+        a, b = _files(tmp_path / "read" / "runs" / spec.name), _files(tmp_path / "plain" / spec.name)
+        assert set(a) == set(b) and len(a) == 4
+        for name in a:
+            assert a[name] == b[name], f"{spec.name}/{name} differs"
+    assert read["L100_n3_p5_s0"]["trace"]["round"][-1] == 100
+    assert read["L100_n3_p5_s0"]["robots"] != read["L600_n3_p5_s0"]["robots"]
 
 
 def test_one_pool_runs_two_datasets_longest_first_with_the_same_results(small_dataset, tmp_path):

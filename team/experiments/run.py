@@ -41,7 +41,7 @@ from team.experiments.figures import keyframe_montage
 from team.experiments.observers import FLOW_KEYS, Bandwidth, CompositionTrace, ForeignFlows, MessageLog, ShareTrace
 from team.experiments.plots import plot_series
 from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, event_measures, measure, memory_measures
-from team.team import Team, TeamConfig, team_shares
+from team.team import Team, TeamConfig, TeamObserver, team_shares
 
 RESULT_FORMAT = "robot-team-result"
 RESULT_FORMAT_VERSION = 2
@@ -212,7 +212,8 @@ def check_run_dir(out, replace: bool, option: str = "--out") -> str:
 
 def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOptions(), progress: bool = True,
              extra: dict | None = None, replace: bool = True, owned: bool = False, queries=None,
-             query_every: int = QUERY_EVERY, cache: RunCache | None = None, share_lone: str | None = None) -> dict:
+             query_every: int = QUERY_EVERY, cache: RunCache | None = None, share_lone: str | None = None,
+             read_off=()) -> dict:
     """Run the team on ``source`` and write everything into ``out``; returns the result.
 
     With ``queries`` (a :class:`team.experiments.queries.QuerySet`), the result gains
@@ -226,7 +227,15 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     ``cache`` (a :class:`RunCache`) shares per-dataset work between the runs of a process;
     with ``share_lone`` (a :func:`lone_key`), the no-sharing baseline is taken from the
     cache when an earlier run of that key learned it, and put there otherwise. Neither
-    changes anything the run writes."""
+    changes anything the run writes.
+
+    ``read_off``: shorter runs read off this one (dicts with ``config``, ``source``, ``out``
+    and ``extra``; each gets its ``result``). A team's first R rounds do not depend on how
+    many rounds follow, so at the end of round R the team and its observers are copied and
+    the copy is finished as the R-round run would be: the same memories, trace and
+    result, written to its ``out``. Only for runs without queries, events, message log,
+    central memory or link model, and R a multiple of the trace interval (a separate
+    R-round run samples its last round; these runs sample it anyway)."""
     out = Path(out)
     if not owned:
         check_run_dir(out, replace=replace)
@@ -245,8 +254,65 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
                   if o is not None]
     spec = config.comms_spec()
     places = source.places(walls=spec.walls) if spec is not None else None
-    team = Team(config, observers=observers, places=places)
+    state = {"team": None, "trace": trace, "bandwidth": bandwidth, "flows": flows, "log": log,
+             "composition": composition, "query_trace": query_trace, "no_sharing": no_sharing, "central": central}
+    if read_off:
+        if (queries is not None or log is not None or central is not None or config.events or spec is not None
+                or options.figures):
+            raise ValueError("only a run without queries, events, message log, central memory, link model or "
+                             "figures can have shorter runs read off it")
+        wanted = {}
+        for short in read_off:
+            rounds = short["config"].rounds
+            if (not 0 < rounds < config.rounds or rounds % options.trace_every
+                    or replace_rounds(short["config"], config.rounds) != config):
+                raise ValueError(f"a {rounds}-round run cannot be read off this {config.rounds}-round one")
+            wanted.setdefault(rounds, []).append(short)
+        observers.append(_ReadOff(wanted, lambda shorts: [
+            _finish_read_off(short, copy.deepcopy(state), options, cache) for short in shorts]))
+    team = state["team"] = Team(config, observers=observers, places=places)
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
+    return _finish(config, options, source, out, extra, replace, owned, queries, query_every, cache, share_lone,
+                   lone, state)
+
+
+def replace_rounds(config: TeamConfig, rounds: int) -> TeamConfig:
+    from dataclasses import replace as dc_replace
+
+    return dc_replace(config, rounds=rounds)
+
+
+class _ReadOff(TeamObserver):
+    """Calls ``finish(shorts)`` at the end of each round that shorter runs end at; last of
+    a team's observers, so every other one has seen the round."""
+
+    def __init__(self, wanted: dict, finish):
+        self.wanted = wanted
+        self.finish = finish
+
+    def after_round(self, team) -> None:
+        shorts = self.wanted.get(team.round)
+        if shorts:
+            self.finish(shorts)
+
+    def __deepcopy__(self, memo):  # a copied team never runs on: it keeps this one, not a copy of the sources
+        return self
+
+
+def _finish_read_off(short: dict, state: dict, options: RunOptions, cache) -> None:
+    config = short["config"]
+    state["trace"].rounds = config.rounds  # the late window and last sample of the shorter run
+    short["result"] = _finish(config, options, short["source"], Path(short["out"]), short["extra"], True, True,
+                              None, QUERY_EVERY, cache, None, None, state)
+
+
+def _finish(config, options, source, out, extra, replace, owned, queries, query_every, cache, share_lone, lone,
+            state) -> dict:
+    """run_team after the rounds: measure, write the run directory, return the result."""
+    team, trace, bandwidth, flows, log = (state[k] for k in ("team", "trace", "bandwidth", "flows", "log"))
+    composition, query_trace, no_sharing, central = (state[k] for k in ("composition", "query_trace",
+                                                                         "no_sharing", "central"))
+    spec = config.comms_spec()
     result = {**run_result(config, options, source, team.robots, trace, bandwidth, team.bus.sent, cache=cache),
               **({"links": team.bus.summary()} if spec is not None else {}),
               **(extra or {})}

@@ -224,18 +224,36 @@ def execute(dataset_path: str, spec: RunSpec, run_dir: str, where: dict | None =
                     share_lone=lone_key(config, source, queries, extra=(spec.query_every,)) if share else None)
 
 
-def execute_bundle(dataset_path: str, specs, run_dirs, where: dict | None = None) -> list:
-    """Run the specs of a bundle (:func:`bundles`: runs that differ only in their period)
-    one after another in this process, the first learning the no-sharing baseline that the
-    others reuse; returns [(result, CPU seconds)] in order."""
+def execute_bundle(dataset_path: str, specs, run_dirs, where: dict | None = None, mode: str = "lone") -> list:
+    """Run the specs of a bundle (:func:`bundles`) in this process; returns [(result, CPU
+    seconds)] in order. ``lone``: one after another, the first learning the no-sharing
+    baseline that the others reuse. ``prefix``: the first (the longest) runs, and the
+    others, shorter, are read off it at their last round (``run_team``'s ``read_off``);
+    the CPU seconds are all the first's."""
     out = []
+    if mode == "prefix" and len(specs) > 1:
+        where = where or {}
+        base = specs[0]
+        ds = _dataset(where.get(dataset_path, dataset_path))
+        start = time.process_time()
+        shorter = [{"config": s.config(), "source": DatasetSource(ds, s.team, s.rounds, loop=s.loop), "out": d,
+                    "extra": {"spec": s.to_dict(),
+                              "dataset": dataset_record(ds, s.loop, path=dataset_path if dataset_path in where else None)}}
+                   for s, d in zip(specs[1:], run_dirs[1:])]
+        source = DatasetSource(ds, base.team, base.rounds, loop=base.loop)
+        record = dataset_record(ds, base.loop, path=dataset_path if dataset_path in where else None)
+        result = run_team(base.config(), source, Path(run_dirs[0]), options=base.options(), progress=False,
+                          owned=True, extra={"spec": base.to_dict(), "dataset": record}, cache=_CACHE,
+                          read_off=shorter)
+        return [(result, time.process_time() - start)] + [(s["result"], 0.0) for s in shorter]
     try:
         for spec, run_dir in zip(specs, run_dirs):
             start = time.process_time()
             result = execute(dataset_path, spec, run_dir, where=where, share=len(specs) > 1)
             out.append((result, time.process_time() - start))
     finally:
-        _CACHE.lone.clear()  # a bundle's baseline is no other bundle's
+        if _CACHE is not None:
+            _CACHE.lone.clear()  # a bundle's baseline is no other bundle's
     return out
 
 
@@ -250,18 +268,44 @@ def _bundle_key(spec: RunSpec) -> str | None:
     return json.dumps(d, sort_keys=True)
 
 
+def _prefix_key(spec: RunSpec) -> str | None:
+    """Runs with the same key differ only in their length (and whether the patrol loops),
+    so a shorter one is the first rounds of a longer one (None: a run with queries, events,
+    message log, central memory, link model or figures, which runs alone)."""
+    if spec.queries is not None or spec.events or spec.log_messages or spec.central or spec.comms or spec.figures:
+        return None
+    d = spec.to_dict()
+    for key in ("name", "tags", "rounds", "loop"):
+        d.pop(key)
+    return json.dumps(d, sort_keys=True)
+
+
 def bundles(todo) -> list:
-    """``todo`` grouped into bundles of runs that share a no-sharing baseline (each other
-    run alone), the costliest bundle first, each bundle's costliest run first."""
-    groups, alone = {}, []
+    """``todo`` as [(mode, specs)] (for :func:`execute_bundle`), the costliest first: runs
+    that differ only in their period share a no-sharing baseline (``lone``, the costliest
+    run first); runs that differ only in their length are read off the longest
+    (``prefix``, the longest first; a length that is not a multiple of the trace interval,
+    or the longest's own, runs alone); any other run alone."""
+    lone, prefix, out = {}, {}, []
     for spec in todo:
         key = _bundle_key(spec)
-        if key is None:
-            alone.append([spec])
+        if key is not None:
+            lone.setdefault(key, []).append(spec)
+            continue
+        key = _prefix_key(spec)
+        if key is not None:
+            prefix.setdefault(key, []).append(spec)
         else:
-            groups.setdefault(key, []).append(spec)
-    out = [sorted(g, key=_cost) for g in groups.values()] + alone
-    return sorted(out, key=lambda g: sum(_cost(s) for s in g))
+            out.append(("lone", [spec]))
+    out += [("lone", sorted(g, key=_cost)) for g in lone.values()]
+    for group in prefix.values():
+        group = sorted(group, key=lambda s: -s.rounds)
+        longest = group[0]
+        chain = [longest] + [s for s in group[1:] if s.rounds < longest.rounds
+                             and s.rounds % s.options().trace_every == 0]
+        out.append(("prefix", chain))
+        out += [("lone", [s]) for s in group[1:] if s not in chain]
+    return sorted(out, key=lambda t: _cost(t[1][0]) if t[0] == "prefix" else sum(_cost(s) for s in t[1]))
 
 
 # ------------------------------------------------------------------ the runner
@@ -349,12 +393,13 @@ def run_groups(out: Path, groups, jobs: int = 2, progress: bool = True, desc: st
                     engine.run(ds, out, todo, results, bar)
         elif jobs <= 1:
             for ds, todo in work:
-                for bundle in bundles(todo):
-                    done = execute_bundle(str(ds.path), bundle, [str(out / "runs" / s.name) for s in bundle])
+                for mode, bundle in bundles(todo):
+                    done = execute_bundle(str(ds.path), bundle, [str(out / "runs" / s.name) for s in bundle],
+                                          mode=mode)
                     _collect(bundle, done, results, cpu, bar)
         elif any(todo for _, todo in work):
-            tasks = sorted(((ds, b) for ds, todo in work for b in bundles(todo)),
-                           key=lambda t: sum(_cost(s) for s in t[1]))
+            tasks = [(ds, mode, b) for ds, todo in work for mode, b in bundles(todo)]
+            tasks.sort(key=lambda t: _cost(t[2][0]) if t[1] == "prefix" else sum(_cost(s) for s in t[2]))
             if pool is not None:
                 pool.run(out, tasks, results, bar, cpu)
             else:
@@ -408,9 +453,9 @@ class RunPool:
         return self._pool
 
     def run(self, out: Path, tasks, results: dict, bar, cpu: dict | None = None) -> None:
-        """Run ``tasks`` ([(dataset, bundle of specs)], in this order) on the pool."""
-        calls = [(execute_bundle, (str(ds.path), bundle, [str(out / "runs" / s.name) for s in bundle]), bundle)
-                 for ds, bundle in tasks]
+        """Run ``tasks`` ([(dataset, mode, bundle of specs)], in this order) on the pool."""
+        calls = [(execute_bundle, (str(ds.path), bundle, [str(out / "runs" / s.name) for s in bundle], None, mode),
+                  bundle) for ds, mode, bundle in tasks]
         self.call(calls, lambda bundle, done: _collect(bundle, done, results, cpu, bar))
 
     def call(self, calls, on_done) -> None:
