@@ -284,9 +284,11 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
     start = time.perf_counter()
     showcase = runs["showcase"]
     worth = worth_numbers(out, results, runs, training, dataset_dirs(scale))
+    timings["worth numbers"] = time.perf_counter() - start
+    start = time.perf_counter()
     write_report(out, ds, scale, results, grid=runs["grid"], fine=runs["fine"], showcase=showcase,
                  blind=[showcase[1]] + runs["blind_seeds"], study=runs["study"], timings=timings, name=name,
                  worth=worth, worth_markdown=render_worth(worth), datasets=len(training))
-    timings["worth, figures and report"] = time.perf_counter() - start
+    timings["figures and report"] = time.perf_counter() - start
     write_json(out / "timings.json", {k: round(v, 2) for k, v in timings.items()}, sort_keys=False)
     return out
