@@ -143,10 +143,11 @@ def _rms_by_area(sq: np.ndarray, areas: np.ndarray, names) -> dict:
     return {a: float(np.sqrt(np.mean(sq[areas == a]) / FRAME_DIM)) for a in names}
 
 
-def recognition(team: Team, queries: QuerySet) -> dict:
+def recognition(team: Team, queries: QuerySet, ans=None) -> dict:
     """Per living robot and for the team: the share of each area's queries recognised;
-    per living robot, the RMS distance of each area's queries to its best nodes."""
-    ans = team.query(queries.frames64)
+    per living robot, the RMS distance of each area's queries to its best nodes. ``ans``:
+    the living robots' answers (``team.query(queries.frames64)``), if already asked."""
+    ans = team.query(queries.frames64) if ans is None else ans
     hit = ans.source == queries.truth[:, None]
     out = {"robots": {name: _by_area(hit[:, j], queries.area, queries.areas) for j, name in enumerate(ans.robots)}}
     out["team"] = _by_area(ans.answering_source() == queries.truth, queries.area, queries.areas)
@@ -155,9 +156,11 @@ def recognition(team: Team, queries: QuerySet) -> dict:
     return out
 
 
-def measure(team: Team, queries: QuerySet, places: NodePlaces) -> dict:
-    """Recognition, place recall@1 and RMS per living robot and for the team, and the expert rate."""
-    return {**queries.record(), **memory_measures(team.living, queries, places),
+def measure(team: Team, queries: QuerySet, places: NodePlaces, answers=None) -> dict:
+    """Recognition, place recall@1 and RMS per living robot and for the team, and the expert
+    rate. ``answers``: the living robots' answers to the queries, if already asked (a
+    :class:`QueryTrace` sample of the last round)."""
+    return {**queries.record(), **memory_measures(team.living, queries, places, answers=answers),
             "place_threshold": {"metres": PLACE_METRES, "degrees": PLACE_DEGREES},
             **({} if _posed(queries, places) else {"place_recall_skipped": NO_POSES})}
 
@@ -175,13 +178,13 @@ def _place_by_area(values, queries: QuerySet, posed: bool) -> dict:
     return _by_area(values, queries.area, queries.areas) if posed else {a: None for a in queries.areas}
 
 
-def memory_measures(askers, queries: QuerySet, places: NodePlaces) -> dict:
+def memory_measures(askers, queries: QuerySet, places: NodePlaces, answers=None) -> dict:
     """The query measures of any memories (``askers``: robots, or a baseline's memories,
     each with ``name``, ``memory`` and ``sources``): per memory, recognition, place recall
     and RMS by area; for the set, the same of its answer (the nearest best node) and the
     expert rate (the share of each area's queries answered through that area's robot)."""
     askers = list(askers)
-    ans = query_memories(askers, queries.frames64)
+    ans = query_memories(askers, queries.frames64) if answers is None else answers
     n = len(queries.frames)
     hit = ans.source == queries.truth[:, None]
     placed = np.zeros_like(hit)
@@ -247,10 +250,21 @@ class QueryTrace(TeamObserver):
         self.every = every
         self.event_rounds = set(event_rounds)
         self.trace = []
+        self._last = None  # (round, living robots, their answers) of the latest sample
 
     def after_round(self, team: Team) -> None:
         if team.round % self.every == 0 or team.round in self.event_rounds:
-            self.trace.append({"round": team.round, **recognition(team, self.queries)})
+            ans = team.query(self.queries.frames64)
+            self._last = (team.round, ans.robots, ans)
+            self.trace.append({"round": team.round, **recognition(team, self.queries, ans)})
+
+    def answers(self, team: Team):
+        """The living robots' answers of a sample taken at the team's current round (the
+        memories have not changed since), or None: what the end of a run measures anew."""
+        if self._last is None:
+            return None
+        rnd, robots, ans = self._last
+        return ans if rnd == team.round and robots == tuple(r.name for r in team.living) else None
 
 
 def event_measures(trace: list, events, queries: QuerySet) -> dict:

@@ -327,7 +327,8 @@ def _finish(config, options, source, out, extra, replace, owned, queries, query_
             lone_measures = memory_measures(no_sharing.askers(team), queries, places)
             if cache is not None and share_lone is not None:
                 cache.lone[share_lone] = (no_sharing, copy.deepcopy(lone_measures))
-        result["queries"] = {**measure(team, queries, places), "every": query_every, "no_sharing": lone_measures}
+        result["queries"] = {**measure(team, queries, places, answers=query_trace.answers(team)), "every": query_every,
+                             "no_sharing": lone_measures}
         if central is not None:
             result["queries"]["central"] = memory_measures([central.asker], queries, places)["robots"][CENTRAL]
         result["query_trace"] = query_trace.trace
