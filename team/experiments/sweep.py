@@ -198,7 +198,10 @@ def _queries(spec: RunSpec, ds, where: dict):
     shown = spec.queries if spec.queries in where else None  # the path a copy records
     key = (str(qds.path), shown, qds.identity, tuple(spec.team), spec.query_stride, ds.identity)
     if key not in _QUERIES:
-        _QUERIES.clear()  # one query set at a time: they are large
+        # A few query sets at a time (each up to 72 MB: float32 and float64 frames): one pool
+        # runs several datasets' runs interleaved.
+        while len(_QUERIES) >= 4:
+            _QUERIES.pop(next(iter(_QUERIES)))
         _QUERIES[key] = QuerySet(qds, spec.team, spec.query_stride, training=ds, shown=shown)
     return _QUERIES[key]
 
