@@ -415,7 +415,10 @@ def run_groups(out: Path, groups, jobs: int = 2, progress: bool = True, desc: st
 
 def _collect(bundle, done, results: dict, cpu: dict | None, bar) -> None:
     for spec, (result, seconds) in zip(bundle, done):
-        results[spec.name] = result
+        # As result.json holds it (keys sorted): a run just done and one read back when a
+        # sweep resumes give the same tables and report, to the last bit (sums over a
+        # dict's values follow its key order).
+        results[spec.name] = json.loads(json.dumps(result, sort_keys=True))
         if cpu is not None:
             cpu[spec.name] = seconds
     bar.update(len(bundle))
