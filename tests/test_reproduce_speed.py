@@ -95,4 +95,10 @@ def test_one_pool_runs_two_datasets_longest_first_with_the_same_results(small_da
         assert together[s.name]["trace"] == alone[s.name]["trace"]
         assert together[s.name]["robots"] == alone[s.name]["robots"]
     assert together[b[0].name]["dataset"]["path"] == str(other)
+    # A result just done is the result a resumed sweep reads back, key order and all (the
+    # report sums per-area dicts in their order).
+    from team.experiments.run import load_result
+
+    for s in a:
+        assert json.dumps(together[s.name]) == json.dumps(load_result(tmp_path / "out" / "runs" / s.name))
     assert together[b[0].name]["robots"] == again[b[0].name]["robots"]
