@@ -24,8 +24,10 @@ run, and an earlier run in its place is replaced only by a complete new one.
 
 from __future__ import annotations
 
+import copy
 import json
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,7 +42,7 @@ from team.experiments.figures import keyframe_montage
 from team.experiments.observers import FLOW_KEYS, Bandwidth, CompositionTrace, ForeignFlows, MessageLog, ShareTrace
 from team.experiments.plots import plot_series
 from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, event_measures, measure, memory_measures
-from team.team import Team, TeamConfig, team_shares
+from team.team import Team, TeamConfig, TeamObserver, team_shares
 
 RESULT_FORMAT = "robot-team-result"
 RESULT_FORMAT_VERSION = 2
@@ -99,6 +101,71 @@ class AppearanceReference:
         return [self.areas[k] for k in nearest], rms
 
 
+class RunCache:
+    """What the runs of one process on the same datasets share (team.experiments.sweep keeps
+    one per worker): each dataset's appearance reference and node-place frames, built once
+    instead of once per run, and the no-sharing baseline of runs that differ only in their
+    period (the lone memories never see a keyframe, so the period cannot change them: they
+    are learned by the first such run and reused, with their query measures, by the
+    others). Only values that a run would compute identically are kept; ``limit`` bounds
+    how many datasets' frames are held."""
+
+    def __init__(self, limit: int = 2):
+        self.limit = limit
+        self._frames = OrderedDict()      # dataset identity -> {robot: (float32 frames, squared norms)}
+        self._references = OrderedDict()  # (identity, robots, areas) -> AppearanceReference
+        self.lone = {}                    # key -> (NoSharing, its query measures)
+
+    @staticmethod
+    def _identity(source):
+        return getattr(getattr(source, "dataset", None), "identity", None) if source.kind == "dataset" else None
+
+    def _lru(self, table: OrderedDict, key, make, limit: int):
+        if key in table:
+            table.move_to_end(key)
+            return table[key]
+        value = table[key] = make()
+        while len(table) > limit:
+            table.popitem(last=False)
+        return value
+
+    def reference(self, source, area_names: dict) -> AppearanceReference:
+        identity = self._identity(source)
+        if identity is None:
+            return AppearanceReference(source.recorded(), area_names)
+        recorded = source.recorded()
+        key = (identity, tuple(sorted(recorded)), tuple(sorted((k, v) for k, v in area_names.items() if k in recorded)))
+        # Four team sizes per dataset, kept for ``limit`` datasets.
+        return self._lru(self._references, key, lambda: AppearanceReference(recorded, area_names), 4 * self.limit)
+
+    def places(self, source) -> NodePlaces:
+        identity = self._identity(source)
+        if identity is None:
+            return NodePlaces(source.recorded(), source.poses())
+        frames = self._lru(self._frames, identity, dict, self.limit)
+        for r, f in source.recorded().items():
+            if r not in frames:  # exactly NodePlaces' own conversion, robot by robot
+                f32 = f.reshape(len(f), -1).astype(np.float32) / np.float32(255.0)
+                frames[r] = (f32, np.einsum("ij,ij->i", f32, f32))
+        mine = {r: frames[r] for r in source.recorded()}
+        return NodePlaces.prepared({r: v[0] for r, v in mine.items()}, {r: v[1] for r, v in mine.items()},
+                                   source.poses())
+
+
+def lone_key(config: TeamConfig, source, queries, extra=()) -> str | None:
+    """The key under which a run's no-sharing baseline may be shared with other runs: its
+    config but the period, the dataset and the query set; None when it must be learned in
+    the run (a run with events: who is alive when depends on nothing but the events, but
+    such runs are not repeated over periods)."""
+    identity = RunCache._identity(source)
+    if identity is None or queries is None or config.events:
+        return None
+    d = config.to_dict()
+    d.pop("period")
+    return json.dumps([d, identity, queries.dataset.identity, queries.stride, sorted(source.recorded()),
+                       getattr(source, "loop", None), list(extra)], sort_keys=True)
+
+
 def provenance_area(source: str, area_names: dict = ALL_ROBOT_AREAS) -> str:
     if source == NOISE_SOURCE:
         return NOISE_SOURCE
@@ -154,7 +221,8 @@ def live_timing(rounds: int, seconds: float, source) -> dict:
 
 def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOptions(), progress: bool = True,
              extra: dict | None = None, replace: bool = True, owned: bool = False, queries=None,
-             query_every: int = QUERY_EVERY) -> dict:
+             query_every: int = QUERY_EVERY, cache: RunCache | None = None, share_lone: str | None = None,
+             read_off=()) -> dict:
     """Run the team on ``source`` and write everything into ``out``; returns the result.
 
     With ``queries`` (a :class:`team.experiments.queries.QuerySet`), the result gains
@@ -163,7 +231,20 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
 
     ``replace`` lets a complete earlier run at ``out`` be replaced; ``owned`` says that
     ``out`` lies in this program's own output (a sweep's ``runs/``), where whatever is
-    there (a damaged or mismatched run) is replaced once the new run is complete."""
+    there (a damaged or mismatched run) is replaced once the new run is complete.
+
+    ``cache`` (a :class:`RunCache`) shares per-dataset work between the runs of a process;
+    with ``share_lone`` (a :func:`lone_key`), the no-sharing baseline is taken from the
+    cache when an earlier run of that key learned it, and put there otherwise. Neither
+    changes anything the run writes.
+
+    ``read_off``: shorter runs read off this one (dicts with ``config``, ``source``, ``out``
+    and ``extra``; each gets its ``result``). A team's first R rounds do not depend on how
+    many rounds follow, so at the end of round R the team and its observers are copied and
+    the copy is finished as the R-round run would be: the same memories, trace and
+    result, written to its ``out``. Only for runs without queries, events, message log,
+    central memory or link model, and R a multiple of the trace interval (a separate
+    R-round run samples its last round; these runs sample it anyway)."""
     out = Path(out)
     if not owned:
         check_run_dir(out, replace=replace)
@@ -175,29 +256,94 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
     composition = CompositionTrace(config, options.trace_every) if options.log_messages else None
     query_trace = (QueryTrace(queries, query_every, [r for r, _, _ in config.events]) if queries is not None
                    else None)
-    no_sharing = NoSharing(config) if queries is not None else None
+    lone = cache.lone.get(share_lone) if cache is not None and share_lone is not None else None
+    no_sharing = (lone[0] if lone is not None else NoSharing(config)) if queries is not None else None
     central = CentralMemory(config) if options.central else None
-    observers += [o for o in (flows, log, composition, query_trace, no_sharing, central) if o is not None]
+    observers += [o for o in (flows, log, composition, query_trace, no_sharing if lone is None else None, central)
+                  if o is not None]
     spec = config.comms_spec()
     places = source.places(walls=spec.walls) if spec is not None else None
-    team = Team(config, observers=observers, places=places)
+    state = {"team": None, "trace": trace, "bandwidth": bandwidth, "flows": flows, "log": log,
+             "composition": composition, "query_trace": query_trace, "no_sharing": no_sharing, "central": central}
+    if read_off:
+        if (queries is not None or log is not None or central is not None or config.events or spec is not None
+                or options.figures):
+            raise ValueError("only a run without queries, events, message log, central memory, link model or "
+                             "figures can have shorter runs read off it")
+        wanted = {}
+        for short in read_off:
+            rounds = short["config"].rounds
+            if (not 0 < rounds < config.rounds or rounds % options.trace_every
+                    or replace_rounds(short["config"], config.rounds) != config):
+                raise ValueError(f"a {rounds}-round run cannot be read off this {config.rounds}-round one")
+            wanted.setdefault(rounds, []).append(short)
+        observers.append(_ReadOff(wanted, lambda shorts: [
+            _finish_read_off(short, copy.deepcopy(state), options, cache) for short in shorts]))
+    team = state["team"] = Team(config, observers=observers, places=places)
     start = time.perf_counter()
     team.run(source, progress=progress, desc=f"team {','.join(map(str, config.team))} p{config.period}")
-    seconds = time.perf_counter() - start
-    result = {**run_result(config, options, source, team.robots, trace, bandwidth, team.bus.sent),
+    state["seconds"] = time.perf_counter() - start
+    return _finish(config, options, source, out, extra, replace, owned, queries, query_every, cache, share_lone,
+                   lone, state)
+
+
+def replace_rounds(config: TeamConfig, rounds: int) -> TeamConfig:
+    from dataclasses import replace as dc_replace
+
+    return dc_replace(config, rounds=rounds)
+
+
+class _ReadOff(TeamObserver):
+    """Calls ``finish(shorts)`` at the end of each round that shorter runs end at; last of
+    a team's observers, so every other one has seen the round."""
+
+    def __init__(self, wanted: dict, finish):
+        self.wanted = wanted
+        self.finish = finish
+
+    def after_round(self, team) -> None:
+        shorts = self.wanted.get(team.round)
+        if shorts:
+            self.finish(shorts)
+
+    def __deepcopy__(self, memo):  # a copied team never runs on: it keeps this one, not a copy of the sources
+        return self
+
+
+def _finish_read_off(short: dict, state: dict, options: RunOptions, cache) -> None:
+    config = short["config"]
+    state["trace"].rounds = config.rounds  # the late window and last sample of the shorter run
+    short["result"] = _finish(config, options, short["source"], Path(short["out"]), short["extra"], True, True,
+                              None, QUERY_EVERY, cache, None, None, state)
+
+
+def _finish(config, options, source, out, extra, replace, owned, queries, query_every, cache, share_lone, lone,
+            state) -> dict:
+    """run_team after the rounds: measure, write the run directory, return the result."""
+    team, trace, bandwidth, flows, log = (state[k] for k in ("team", "trace", "bandwidth", "flows", "log"))
+    composition, query_trace, no_sharing, central = (state[k] for k in ("composition", "query_trace",
+                                                                         "no_sharing", "central"))
+    spec = config.comms_spec()
+    result = {**run_result(config, options, source, team.robots, trace, bandwidth, team.bus.sent, cache=cache),
               **({"links": team.bus.summary()} if spec is not None else {}),
               **(extra or {})}
     if getattr(source, "kind", None) == "live":
         # A live run is a wall-clock run: how fast it went is part of what it did (and the
         # one part of its result.json that a rerun does not repeat).
-        result["timing"] = live_timing(config.rounds, seconds, source)
+        result["timing"] = live_timing(config.rounds, state["seconds"], source)
     if central is not None:
         result["central"] = {"nodes": central.asker.memory.n_nodes_, "keyframes_received": central.received,
                              "composition": _composition(central.asker)}
     if queries is not None:
-        places = NodePlaces(source.recorded(), source.poses())
-        result["queries"] = {**measure(team, queries, places), "every": query_every,
-                             "no_sharing": memory_measures(no_sharing.askers(team), queries, places)}
+        places = cache.places(source) if cache is not None else NodePlaces(source.recorded(), source.poses())
+        if lone is not None:
+            lone_measures = copy.deepcopy(lone[1])
+        else:
+            lone_measures = memory_measures(no_sharing.askers(team), queries, places)
+            if cache is not None and share_lone is not None:
+                cache.lone[share_lone] = (no_sharing, copy.deepcopy(lone_measures))
+        result["queries"] = {**measure(team, queries, places, answers=query_trace.answers(team)), "every": query_every,
+                             "no_sharing": lone_measures}
         if central is not None:
             result["queries"]["central"] = memory_measures([central.asker], queries, places)["robots"][CENTRAL]
         result["query_trace"] = query_trace.trace
@@ -225,14 +371,16 @@ def run_team(config: TeamConfig, source, out: Path, options: RunOptions = RunOpt
 
 
 def run_result(config: TeamConfig, options: RunOptions, source, robots, trace: ShareTrace, bandwidth: Bandwidth,
-               keyframes_sent: int) -> dict:
+               keyframes_sent: int, cache: RunCache | None = None) -> dict:
     """A run's result.json without its optional parts: the team, each robot's summary and
     the share measures from the memories of ``robots`` (team.team.Robot), the trace and the
     bandwidth. Written by ``run_team`` and by ``net`` (team.net.launcher), so both give the
     same result for the same memories."""
     # The areas by robot: the campus's, or an imported dataset's own names (sim.importer).
     area_names = {**ALL_ROBOT_AREAS, **getattr(source, "areas", {})}
-    reference = AppearanceReference(source.recorded(), area_names)  # built once, used for every robot
+    # Built once, used for every robot (and, with a cache, for every run on the dataset).
+    reference = (cache.reference(source, area_names) if cache is not None
+                 else AppearanceReference(source.recorded(), area_names))
     summaries = [robot_summary(r, trace, reference, area_names) for r in robots]
     means = team_shares(robots)
     return {
@@ -370,4 +518,4 @@ def check_result(result, path) -> None:
              f"must be a number, got {v!r}")
 
 
-__all__ = ["run_team", "load_result", "check_result", "RunOptions", "FLOW_KEYS"]
+__all__ = ["run_team", "load_result", "check_result", "RunOptions", "RunCache", "lone_key", "FLOW_KEYS"]
