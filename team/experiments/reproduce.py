@@ -103,7 +103,7 @@ def _reusable(path: Path, config: SimConfig) -> bool:
     """Whether ``path`` holds a valid dataset of that recording (ensure_dataset's test)."""
     try:
         ds = open_dataset(path)
-        if ds.manifest.get("config") == config.to_dict() and set(ds.robots) >= set(ROBOT_AREAS):
+        if ds.manifest.get("config") == config.to_dict() and set(ds.robots) >= set(config.robot_ids):
             for r in ds.robots:
                 ds.load(r)  # checksums
             return True
