@@ -19,6 +19,18 @@ def run_cli(*args, timeout=600, **kwargs):
                           capture_output=True, text=True, timeout=timeout, **kwargs)
 
 
+def place_robot(sim, rid, x, y, yaw):
+    """Put robot ``rid`` of a CampusSim at (x, y), heading ``yaw``, and update the cameras."""
+    import math
+
+    import mujoco
+
+    a = sim._qpos[rid]
+    sim.data.qpos[a:a + 2] = (x, y)
+    sim.data.qpos[a + 3:a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    mujoco.mj_forward(sim.model, sim.data)
+
+
 def _ctrl_c_as_a_terminal_gives_it():
     # A test runner started in the background of a script inherits SIGINT ignored, and
     # so would every program it starts: give the program Ctrl-C as a terminal would.

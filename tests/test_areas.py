@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import place_robot, run_cli
 from sim.areas import BLOCK_SIZE, HIDDEN_GROUP, area_of_robot, area_specs
 from sim.campus import boundary_distance, campus_block, connected, inside, overlap_area, plan
 
@@ -62,15 +62,6 @@ def test_the_manifest_campus_block_of_n_areas_validates_and_names_its_size():
         validate_campus({**block, "adjacent": [*block["adjacent"], ["road", "road_3"]]}, N)
 
 
-def _place(sim, rid, x, y, yaw):
-    import mujoco
-
-    a = sim._qpos[rid]
-    sim.data.qpos[a:a + 2] = (x, y)
-    sim.data.qpos[a + 3:a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-    mujoco.mj_forward(sim.model, sim.data)
-
-
 def test_culled_renders_equal_drawing_every_area_on_a_12_area_campus():
     """More areas than MuJoCo's six geom groups: each camera's geoms are written into
     model.geom_group before its scene is made. For cameras of every kind, in the first
@@ -98,7 +89,7 @@ def test_culled_renders_equal_drawing_every_area_on_a_12_area_campus():
                 s = route.length * (k + 0.3) / 2
                 p, q = route.point_at(s), route.point_at(s + 0.5)
                 for turn in (0.0, math.pi / 2, -math.pi / 2):
-                    _place(sim, rid, p[0], p[1], math.atan2(q[1] - p[1], q[0] - p[0]) + turn)
+                    place_robot(sim, rid, p[0], p[1], math.atan2(q[1] - p[1], q[0] - p[0]) + turn)
                     culled = sim.capture()[cameras.index(rid)].rgb
                     sim.renderer.update_scene(sim.data, camera=f"robot{rid}/eye", scene_option=every)
                     everything = sim.renderer.render().copy()

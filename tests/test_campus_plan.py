@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from common.errors import SchemaError
+from conftest import place_robot
 from sim.areas import AREA_SPECS, HIDDEN_GROUP, area_by_name, area_of_robot, render_groups
 from sim.campus import ADJACENT, AREA_POLYGONS, BUILDINGS, OPENINGS, boundary_distance, campus_block, connected, \
     inside, overlap_area, polygon_area
@@ -116,15 +117,6 @@ def _render(sim, rid, groups):
     return sim.renderer.render().copy()
 
 
-def _place(sim, rid, x, y, yaw):
-    import mujoco
-
-    a = sim._qpos[rid]
-    sim.data.qpos[a:a + 2] = (x, y)
-    sim.data.qpos[a + 3:a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-    mujoco.mj_forward(sim.model, sim.data)
-
-
 def test_each_camera_draws_all_it_can_see_walls_hide_the_rest():
     """At 6 places along every route, facing along it and to either side, a camera's render
     groups give exactly the picture that drawing every area's group gives: the culling hides
@@ -146,7 +138,7 @@ def test_each_camera_draws_all_it_can_see_walls_hide_the_rest():
             for k in range(6):
                 p, q = route.point_at(route.length * (k + 0.5) / 6), route.point_at(route.length * (k + 0.5) / 6 + 0.5)
                 for turn in (0.0, math.pi / 2, -math.pi / 2):
-                    _place(sim, rid, p[0], p[1], math.atan2(q[1] - p[1], q[0] - p[0]) + turn)
+                    place_robot(sim, rid, p[0], p[1], math.atan2(q[1] - p[1], q[0] - p[0]) + turn)
                     seen = _render(sim, rid, render_groups(name))
                     everything = _render(sim, rid, every)
                     assert np.array_equal(seen, everything), (name, k, turn, np.mean(np.any(seen != everything, 2)))
