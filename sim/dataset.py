@@ -39,7 +39,6 @@ import re
 import shutil
 import signal
 import stat
-import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -51,6 +50,7 @@ from common.errors import InputError, OutputError, SchemaError
 from sim.areas import area_by_name, area_count, area_of_robot, area_specs, robots_text
 from sim.campus import campus_block, inside, plan
 from sim.config import PREPROCESSED_SHAPE, ConfigError, SimConfig
+from sim.farm import split_robots, start_processes
 from sim.schema import describe, is_int, require_int, require_keys, require_list, require_number, require_object, \
     require_str
 
@@ -300,11 +300,6 @@ def default_jobs(n_robots: int) -> int:
     return max(1, min(n_robots, os.cpu_count() or 1, 2))
 
 
-def split_robots(robots, jobs: int) -> list[tuple]:
-    """Round-robin the cameras over the processes (each process runs all the physics)."""
-    return [tuple(robots[i::jobs]) for i in range(jobs) if robots[i::jobs]]
-
-
 def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews: bool | str = True,
              progress: bool = True, desc: str = "patrol") -> dict:
     """Record ``config``'s patrol into ``out_dir`` (an existing, empty directory).
@@ -353,16 +348,7 @@ def generate(config: SimConfig, out_dir: Path, jobs: int | None = None, previews
             groups = split_robots(robots, jobs)
             procs = [ctx.Process(target=_worker, args=(i, config.to_dict(), g, str(out_dir), previews, q), daemon=True)
                      for i, g in enumerate(groups)]
-            # Started with Ctrl-C ignored, so that one pressed while a process boots (before
-            # _worker ignores it itself) cannot print its traceback; the parent stops them.
-            main = threading.current_thread() is threading.main_thread()
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-            try:
-                for p in procs:
-                    p.start()
-            finally:
-                if main:
-                    signal.signal(signal.SIGINT, previous)
+            start_processes(procs)  # Ctrl-C ignored while they boot
             progress_of = {}
             finished = 0
             try:

@@ -25,11 +25,10 @@ import threading
 import time
 from dataclasses import dataclass
 
-import numpy as np
 
 from sim.config import SimConfig
 
-__all__ = ["RenderFarm", "Tick", "split_robots", "default_render_jobs"]
+__all__ = ["RenderFarm", "Tick", "split_robots", "start_processes", "default_render_jobs"]
 
 #: Seconds the parent waits on a process's queue before it checks that the process lives.
 _POLL_S = 2.0
@@ -49,6 +48,19 @@ def split_robots(robots, jobs: int) -> list[tuple]:
     """Round-robin the cameras over the processes (each process runs all the physics)."""
     robots = tuple(robots)
     return [tuple(robots[i::jobs]) for i in range(jobs) if robots[i::jobs]]
+
+
+def start_processes(procs) -> None:
+    """Start ``procs`` with Ctrl-C ignored, so that one pressed while a process boots (before
+    it ignores Ctrl-C itself) cannot print its traceback; the parent stops them."""
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        for p in procs:
+            p.start()
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
 
 
 def default_render_jobs(n_robots: int) -> int:
@@ -115,16 +127,9 @@ class RenderFarm:
         previous_lp = os.environ.get("LP_NUM_THREADS")
         if previous_lp is None:
             os.environ["LP_NUM_THREADS"] = "1"  # inherited by the spawned processes only
-        # Started with Ctrl-C ignored, so that one pressed while a process boots cannot print
-        # its traceback; the parent stops them.
-        main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
         try:
-            for p in self._procs:
-                p.start()
+            start_processes(self._procs)
         finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
             if previous_lp is None:
                 del os.environ["LP_NUM_THREADS"]
         self._next = 0
