@@ -166,6 +166,21 @@ def connected_components(n_nodes: int, edges: np.ndarray) -> list[np.ndarray]:
     return components
 
 
+class _StateInt:
+    """A counter of a memory that lives in its int64 state array at ``index`` (read and
+    written as a Python int), so that the compiled step and the Python code share it."""
+
+    def __init__(self, index: int, doc: str):
+        self.index = index
+        self.__doc__ = doc
+
+    def __get__(self, gng, owner=None):
+        return self if gng is None else int(gng._istate[self.index])
+
+    def __set__(self, gng, value) -> None:
+        gng._istate[self.index] = value
+
+
 class GrowingNeuralGas:
     """Online Growing Neural Gas over ``dim``-d vectors, each node with its provenance.
 
@@ -302,48 +317,12 @@ class GrowingNeuralGas:
                        params.skip_distance)
         self._one_hot = {name: np.eye(s, dtype=np.float32)[i] for i, name in enumerate(sources)}
 
-    # Counters, kept in the int64 state array.
-    @property
-    def n_inputs_(self) -> int:
-        """Inputs given to partial_fit (skipped ones included)."""
-        return int(self._istate[_k.I_INPUTS])
-
-    @n_inputs_.setter
-    def n_inputs_(self, value: int) -> None:
-        self._istate[_k.I_INPUTS] = value
-
-    @property
-    def n_skipped_(self) -> int:
-        """Inputs skipped by the frame skipping."""
-        return int(self._istate[_k.I_SKIPPED])
-
-    @n_skipped_.setter
-    def n_skipped_(self, value: int) -> None:
-        self._istate[_k.I_SKIPPED] = value
-
-    @property
-    def _n_steps(self) -> int:  # learning steps (inputs not skipped): Algorithm 1 iterations
-        return int(self._istate[_k.I_STEPS])
-
-    @_n_steps.setter
-    def _n_steps(self, value: int) -> None:
-        self._istate[_k.I_STEPS] = value
-
-    @property
-    def _prev_winner(self) -> int:  # slot of the previous input's winner, -1: none
-        return int(self._istate[_k.I_PREV])
-
-    @_prev_winner.setter
-    def _prev_winner(self, value: int) -> None:
-        self._istate[_k.I_PREV] = value
-
-    @property
-    def _n_live(self) -> int:
-        return int(self._istate[_k.I_LIVE_COUNT])
-
-    @_n_live.setter
-    def _n_live(self, value: int) -> None:
-        self._istate[_k.I_LIVE_COUNT] = value
+    # Counters, kept in the int64 state array (memory.layout: where the compiled step reads them).
+    n_inputs_ = _StateInt(_k.I_INPUTS, "Inputs given to partial_fit (skipped ones included).")
+    n_skipped_ = _StateInt(_k.I_SKIPPED, "Inputs skipped by the frame skipping.")
+    _n_steps = _StateInt(_k.I_STEPS, "Learning steps (inputs not skipped): Algorithm 1 iterations.")
+    _prev_winner = _StateInt(_k.I_PREV, "Slot of the previous input's winner, -1: none.")
+    _n_live = _StateInt(_k.I_LIVE_COUNT, "Live nodes.")
 
     def _neighbours(self, slot: int) -> list[int]:
         """Slots joined to ``slot`` by an edge, ascending."""
