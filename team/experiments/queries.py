@@ -92,24 +92,31 @@ class QuerySet:
                 "frames": int(len(self.frames)), "stride": self.stride, "areas": list(self.areas)}
 
 
+def place_frames(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A robot's recorded uint8 frames as NodePlaces holds them: float32 [N, 4800] in
+    [0, 1], and their squared norms."""
+    f32 = frames.reshape(len(frames), -1).astype(np.float32) / np.float32(255.0)
+    return f32, np.einsum("ij,ij->i", f32, f32)
+
+
 class NodePlaces:
     """The place of every node of a memory: the pose of its nearest recorded training
     frame of its dominant source's robot (NaN for a noise node)."""
 
     def __init__(self, training_frames: dict, training_poses: dict):
-        self.frames = {r: f.reshape(len(f), -1).astype(np.float32) / np.float32(255.0)
-                       for r, f in training_frames.items()}
-        self.sq = {r: np.einsum("ij,ij->i", f, f) for r, f in self.frames.items()}
-        self.poses = training_poses
-        self.posed = all(bool(np.all(np.isfinite(p))) for p in training_poses.values())
+        prepared = {r: place_frames(f) for r, f in training_frames.items()}
+        self._set({r: v[0] for r, v in prepared.items()}, {r: v[1] for r, v in prepared.items()}, training_poses)
+
+    def _set(self, frames: dict, sq: dict, poses: dict) -> None:
+        self.frames, self.sq, self.poses = frames, sq, poses
+        self.posed = all(bool(np.all(np.isfinite(p))) for p in poses.values())
 
     @classmethod
     def prepared(cls, frames: dict, sq: dict, poses: dict) -> "NodePlaces":
-        """The same from frames already converted (float32 [N, 4800] in [0, 1]) and their
-        squared norms, as ``__init__`` computes them (a cache shares them between runs)."""
+        """The same from frames already converted by :func:`place_frames` (a cache shares
+        them between runs)."""
         self = cls.__new__(cls)
-        self.frames, self.sq, self.poses = frames, sq, poses
-        self.posed = all(bool(np.all(np.isfinite(p))) for p in poses.values())
+        self._set(frames, sq, poses)
         return self
 
     def of(self, robot) -> np.ndarray:

@@ -41,7 +41,7 @@ from team.experiments.baselines import CENTRAL, CentralMemory, NoSharing
 from team.experiments.figures import keyframe_montage
 from team.experiments.observers import FLOW_KEYS, Bandwidth, CompositionTrace, ForeignFlows, MessageLog, ShareTrace
 from team.experiments.plots import plot_series
-from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, event_measures, measure, memory_measures
+from team.experiments.queries import QUERY_EVERY, NodePlaces, QueryTrace, place_frames, event_measures, measure, memory_measures
 from team.team import Team, TeamConfig, TeamObserver, team_shares
 
 RESULT_FORMAT = "robot-team-result"
@@ -144,9 +144,8 @@ class RunCache:
             return NodePlaces(source.recorded(), source.poses())
         frames = self._lru(self._frames, identity, dict, self.limit)
         for r, f in source.recorded().items():
-            if r not in frames:  # exactly NodePlaces' own conversion, robot by robot
-                f32 = f.reshape(len(f), -1).astype(np.float32) / np.float32(255.0)
-                frames[r] = (f32, np.einsum("ij,ij->i", f32, f32))
+            if r not in frames:  # NodePlaces' own conversion, robot by robot
+                frames[r] = place_frames(f)
         mine = {r: frames[r] for r in source.recorded()}
         return NodePlaces.prepared({r: v[0] for r, v in mine.items()}, {r: v[1] for r, v in mine.items()},
                                    source.poses())
