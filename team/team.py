@@ -310,23 +310,15 @@ class Robot:
 
     def learn(self, frame) -> None:
         """Step 3 of Algorithm 2: own frame first, then the accepted keyframes."""
-        if not self.observers:  # the same inputs without the hooks' calls
-            fit = self.memory.partial_fit
-            if frame is not None:
-                fit(frame, self.name)
-            for msg in self.inbox:
-                if msg.sources != self.sources:
-                    raise ValueError(f"{self.name} got a keyframe over sources {msg.sources}, expected {self.sources}")
-                fit(msg.vector(), msg.provenance)  # a tuple: memories check it once (memory.gng)
-            self.received += len(self.inbox)
-            self.inbox = []
-            return
+        observed = bool(self.observers)
         if frame is not None:
             self._fit(frame, self.name, "own")  # all mass on the own source
         for msg in self.inbox:
             if msg.sources != self.sources:
                 raise ValueError(f"{self.name} got a keyframe over sources {msg.sources}, expected {self.sources}")
-            self._fit(msg.vector(), msg.provenance_vector(), "keyframe")
+            # Observers get the provenance as an array; a memory alone takes the message's
+            # tuple, which it checks once for all the memories the keyframe reaches (memory.gng).
+            self._fit(msg.vector(), msg.provenance_vector() if observed else msg.provenance, "keyframe")
         self.received += len(self.inbox)
         self.inbox = []
 
