@@ -47,7 +47,7 @@ import numpy as np
 
 from common import files
 from common.errors import InputError, OutputError, SchemaError
-from sim.areas import area_by_name, area_count, area_of_robot, area_specs, robots_text
+from sim.areas import area_count, area_of_robot, area_specs, robots_text
 from sim.campus import campus_block, inside, plan
 from sim.config import PREPROCESSED_SHAPE, ConfigError, SimConfig
 from sim.farm import split_robots, start_processes
