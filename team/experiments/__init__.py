@@ -13,8 +13,9 @@
   strategies study; ``links_study``: the links study;
 - ``answer``: a finished run's memories read back and asked about images or a dataset
   (``robot-team query``);
-- ``report``, ``worth``, ``worth_figures``, ``fits``, ``stats``, ``plots``, ``figures``: the
-  analysis and its pictures;
+- ``report`` (its files; the numbers in ``report_numbers``, the words in
+  ``report_sections``), ``worth``, ``worth_figures``, ``fits``, ``stats``, ``plots``,
+  ``figures``: the analysis and its pictures;
 - ``wording``: the rules of every verdict the reports write (a minimum of samples, an
   interval that excludes 0, the measure's resolution), in one place;
 - ``view``: the observer that feeds ``team.view.FoxgloveView`` from a learning team (the live

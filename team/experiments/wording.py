@@ -269,7 +269,31 @@ def share_interval(values, rng) -> dict:
                            n_boot=BOOTSTRAP).to_dict()
 
 
+def interval_cell(iv: dict) -> str:
+    """A table cell of an interval (:func:`share_interval`'s dict): ``23.4 (18.1-28.0)``,
+    ``*`` when it was clipped to its range; the mean alone for one sample."""
+    if iv["n"] <= 1:
+        return f"{iv['mean']:.1f}"
+    return f"{iv['mean']:.1f} ({iv['lo']:.1f}-{iv['hi']:.1f}){'*' if iv['clipped'] else ''}"
+
+
+def band_title(n: int) -> str:
+    """What a figure's band of a mean over ``n`` seeds is, for its title."""
+    if n <= 1:
+        return "one seed: no band"
+    note = f"band: {LEVEL:.0%} CI of the mean over n = {n} seeds, within [0, 100]"
+    return note + (f" (wide: n is only {n})" if n < MIN_SAMPLES else "")
+
+
+def by_direction(rows) -> dict:
+    """The team sizes of ``rows`` (each with ``team_size`` and a :func:`direction`) by direction."""
+    out = {"falls": [], "rises": [], "unclear": [], "flat": [], "few": []}
+    for r in rows:
+        out[r["direction"]].append(r["team_size"])
+    return out
+
+
 __all__ = ["LEVEL", "BOOTSTRAP", "MIN_SAMPLES", "REL_TOL", "SHARE_TOL", "R2_TOL", "FEW", "finite", "enough", "few",
            "fmt", "signed", "and_list", "plural", "teams", "ratio", "portion", "compare", "order_of", "direction",
            "VERDICT", "SHORT_VERDICT", "verdict", "trend", "rho_text", "difference", "difference_direction", "say",
-           "difference_text", "share_interval"]
+           "difference_text", "share_interval", "interval_cell", "band_title", "by_direction"]

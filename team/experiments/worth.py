@@ -18,7 +18,7 @@ from common.frames import FRAME_DIM
 from sim.dataset import open_dataset
 from team.experiments.rundir import open_run
 from team.experiments.queries import QuerySet, raw_frame_bound
-from team.experiments.report import paired, sample_of, trend_rows
+from team.experiments.report_numbers import paired, sample_of, trend_rows
 from team.experiments.sweep import curves, team_of
 from team.experiments.wording import (FEW, LEVEL, MIN_SAMPLES, SHORT_VERDICT, and_list, difference,
                                       difference_text, enough, few, fmt, plural, portion, say, share_interval, teams)
