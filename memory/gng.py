@@ -23,11 +23,13 @@ Storage, chosen for speed (the nearest-node search dominates; see benchmarks/):
   floats). The half norms and errors share one float64 array, the live flags, wins,
   counters and edge ages one int64 array, so that the compiled step takes the whole
   state in a few arguments;
-* two implementations of the step: ``kernel="numba"`` (the default) does each input in
-  one compiled call (:mod:`memory.kernel`), ``kernel="numpy"`` in numpy calls (the
-  reference). They do the same arithmetic in the same order; only the GEMV's sums may
-  differ in their last bits (another BLAS entry point). What the step leaves to Python in
-  either (the provenance renormalisation, the periodic flush of every row) is one code.
+* two implementations of the step, side by side: ``kernel="numba"`` (the default) does
+  each input in one compiled call (:mod:`memory.kernel`), ``kernel="numpy"`` in numpy
+  calls (:mod:`memory.numpy_step`, the reference). They do the same arithmetic in the same
+  order; only the GEMV's sums may differ in their last bits (another BLAS entry point).
+  What the step leaves to Python in either (the provenance renormalisation, the periodic
+  flush of every row) is one code. This module is the model: its state, its start, its
+  reading, its file.
 
 Nothing random happens after construction, and ties (equal distances, equal errors)
 go to the lowest slot, so learning is deterministic.
@@ -52,6 +54,7 @@ from . import layout as _k
 from .memfile import MEMORY_FORMAT_VERSION, MemoryFileError, load_memory_arrays
 from .checks import as_generator, checked_own, checked_provenance, checked_queries, checked_sources
 from .nearest import float32_rank_bound, nearest
+from .numpy_step import fit_step, flush_row, insert_node, winners_exact
 from .protocol import MemorySpec
 from .params import NOISE_SOURCE, START_DATA, GNGParams
 
@@ -87,23 +90,7 @@ def _kernel():
 
 # PROVENANCE_TOLERANCE (memory.checks): tolerance on the sum of a provenance vector given to partial_fit.
 
-# Provenance rows are renormalised every this many learning steps: each update is a
-# convex combination, so rows stay non-negative exactly and their sums drift from 1
-# only by float32 rounding; renormalising now and then keeps them within ~1e-6.
-_RENORMALISE_EVERY = 32
-
-# Denormal guard (see partial_fit): flush the winner's row every _FLUSH_EVERY_WINS wins
-# of that node, and every live row every _FLUSH_ALL_EVERY steps. Values below
-# _FLUSH_BELOW in magnitude become 0. A value above it cannot reach float32's denormal
-# range (below 1.2e-38) within 8 more wins while eps_b <= 0.994 (the paper's 0.95).
-# Inputs are expected at a scale far above 1e-20 (images in [0, 1]).
-_FLUSH_EVERY_WINS = 8
-_FLUSH_ALL_EVERY = 1024
-_FLUSH_BELOW = 1e-20
-
-
 _ROW_ALIGN_FLOATS = 16  # 64 bytes of float32
-
 
 
 def _aligned_zeros(shape: tuple[int, ...]) -> np.ndarray:
@@ -112,11 +99,6 @@ def _aligned_zeros(shape: tuple[int, ...]) -> np.ndarray:
     buffer = np.zeros(n + _ROW_ALIGN_FLOATS, dtype=np.float32)
     offset = (-buffer.ctypes.data % 64) // 4
     return buffer[offset:offset + n].reshape(shape)
-
-
-def _flush_row(row: np.ndarray) -> None:
-    """Set entries of ``row`` smaller than _FLUSH_BELOW in magnitude to 0, in place."""
-    np.copyto(row, 0.0, where=np.abs(row) < _FLUSH_BELOW)
 
 
 def connected_components(n_nodes: int, edges: np.ndarray) -> list[np.ndarray]:
@@ -413,7 +395,8 @@ class GrowingNeuralGas:
             if flags > _k.SKIPPED:
                 self._after_compiled_step(flags)
             return self
-        return self._partial_fit_numpy(x_arr, q)
+        fit_step(self, x_arr, q)  # the numpy step: memory.numpy_step
+        return self
 
     def _after_compiled_step(self, flags: int) -> None:
         """What the compiled step leaves to Python: its refusal of x, the slot cache, and
@@ -426,157 +409,7 @@ class GrowingNeuralGas:
             self._renormalise_provenance()
             if flags & _k.FLUSH_ALL:
                 for slot in self._slots().tolist():
-                    _flush_row(self._rows[slot])
-
-    def _partial_fit_numpy(self, x_arr: np.ndarray, q: Any) -> "GrowingNeuralGas":
-        """partial_fit in numpy calls (``kernel="numpy"``, the reference; and the start
-        nodes of ``start="data"`` for either kernel)."""
-        (xq, xv, x_dot, q_view, rows, w_all, dots, rank, half_sq, err, diff, diff_w,
-         diff_n, ages, wins) = self._buffers
-        (eps_b, eps_n, max_age, insert_every, max_nodes, keep_error, skip,
-         skip_distance) = self._rates
-
-        if x_arr.dtype.char == "f":  # float32, a camera frame: nothing to convert
-            xv[...] = x_arr
-        else:  # to float32; a value beyond its range becomes inf, refused just below
-            with np.errstate(over="ignore", invalid="ignore"):
-                xv[...] = x_arr
-        # NaN and inf propagate into |x|^2; checked before any arithmetic on the nodes.
-        half_xx = 0.5 * float(x_dot(xv))
-        if not math.isfinite(half_xx):
-            raise ValueError("x contains NaN or inf (or values too large for float32)")
-        if q is not self._q_last:  # a repeated source name needs no copy
-            q_view[:] = q
-            self._q_last = q
-        if self._n_live < 2:  # only with start="data", for the first two inputs
-            return self._place_start_node()
-
-        # "from all nodes, find winning node s1 and second best node s2": one GEMV;
-        # |w|^2 / 2 - w.x orders nodes as |x - w|^2 does (|x|^2 / 2 is common to all),
-        # made exact whatever the data's offset (_winners_exact).
-        np.matmul(w_all, xv, dots)
-        np.subtract(half_sq, dots, rank)
-        s1, s2 = self._winners_exact(rank, half_xx, 2)
-
-        # Squared distance to the winner, exactly (not from the cancelling form above).
-        row1 = rows[s1]
-        np.subtract(xq, row1, diff)  # [x - w_s1 | q - p_s1]
-        d2 = float(diff_w.dot(diff_w))
-
-        # The paper's frame skipping (section 2, first adaptation): the same winner as
-        # for the previous input and close to it: no learning at all.
-        self.n_inputs_ += 1
-        if skip and s1 == self._prev_winner and d2 < skip_distance:
-            self.n_skipped_ += 1
-            return self
-        self._prev_winner = s1
-        steps = self._n_steps = self._n_steps + 1
-
-        # "increase the age of all the edges from s1 to its topological neighbours"
-        # (noting those now over the age threshold, for the removal below).
-        n1 = np.flatnonzero(ages[s1] >= 0)
-        expired = None
-        if len(n1):
-            aged = ages[s1, n1] + 1
-            ages[s1, n1] = aged
-            ages[n1, s1] = aged
-            if aged.max() > max_age:
-                expired = n1[aged > max_age].tolist()
-        n1 = n1.tolist()
-
-        # "update the error of s1": add the squared distance before moving.
-        err[s1] += d2
-        if self._utility is not None:  # GNG-U (memory.gngu): s1's utility, before moving
-            self._utility_of_winner(s1, s2, d2)
-
-        # "move s1 and its neighbors towards x": w += eps (x - w), and the provenance
-        # p += eps (q - p) in the same row by the same rate (DESIGN.md, "Provenance").
-        # Cached half norms follow without a pass over the rows: for w' = w + e(x - w),
-        # |w'|^2 / 2 = (1-e)^2 |w|^2 / 2 + e(1-e) w.x + e^2 |x|^2 / 2, with w.x from
-        # the GEMV. Earlier rounding is multiplied by (1-e)^2 < 1: the cache cannot
-        # drift, it stays as exact as a fresh float32 dot product.
-        wx = float(dots[s1])
-        c = 1.0 - eps_b
-        half_sq[s1] = c * c * half_sq[s1] + eps_b * c * wx + eps_b * eps_b * half_xx
-        np.multiply(diff, eps_b, diff)
-        np.add(row1, diff, row1)
-        if n1 and eps_n > 0.0:
-            c = 1.0 - eps_n
-            cc, ec, ee = c * c, eps_n * c, eps_n * eps_n * half_xx
-            for j in n1:
-                row = rows[j]
-                np.subtract(xq, row, diff_n)
-                np.multiply(diff_n, eps_n, diff_n)
-                np.add(row, diff_n, row)
-                half_sq[j] = cc * half_sq[j] + ec * float(dots[j]) + ee
-        # Denormal guard: a pixel that is exactly 0 in every input the node wins decays
-        # by (1 - eps_b) per win into float32's denormal range, where arithmetic (the
-        # GEMV above included) is some 30 times slower. Every few wins, values below
-        # _FLUSH_BELOW are set to 0 before they get there (see _flush_row).
-        won = wins[s1] + 1
-        wins[s1] = won
-        if won % _FLUSH_EVERY_WINS == 0:
-            _flush_row(row1)
-
-        # "if s1 and s2 are connected by an edge, set the age of the edge to 0, else
-        # create an edge between them": one assignment does both.
-        ages[s1, s2] = ages[s2, s1] = 0
-
-        # "if edges are older than age threshold then remove edges"; "remove isolated
-        # neurons". Only s1's edges aged this step and every other edge was within the
-        # threshold already, so only they can expire and only s1's neighbours can be
-        # left isolated (s1 keeps its edge to s2, just refreshed).
-        if expired is not None:
-            for j in expired:
-                if j != s2:
-                    ages[s1, j] = ages[j, s1] = -1
-                    if not (ages[j] >= 0).any():
-                        self._remove_slot(j)
-
-        # "if (current iteration is a multiple of lambda) and (maximum node count =
-        # false)": insert a node between the largest-error node and its neighbour.
-        if steps % insert_every == 0 and self._n_live < max_nodes:
-            self._insert_node()
-
-        # "decrease error value of all nodes" (free slots stay at -inf).
-        np.multiply(err, keep_error, err)
-        if self._utility is not None:  # GNG-U: utilities decay alike; the least useful node may go
-            self._utility_step(keep_error)
-
-        if steps % _RENORMALISE_EVERY == 0:
-            self._renormalise_provenance()
-            if steps % _FLUSH_ALL_EVERY == 0:
-                # Neighbours decay towards 0 by (1 - eps_n) per move: far slower, but
-                # covered by flushing every live row now and then.
-                for slot in self._slots().tolist():
-                    _flush_row(rows[slot])
-        return self
-
-    def _winners_exact(self, rank: np.ndarray, half_xx: float, want: int) -> tuple[int, int]:
-        """The numpy kernel's :func:`memory.kernel.winners_exact`: the ``want`` (1 or 2)
-        best slots by the fast ranks ``rank`` (scratch, overwritten), exact whatever the
-        data's offset: slots whose fast ranks lie within the proven error bound of the
-        best are ranked again by their float64 difference-form distance (ties: the
-        lowest slot). Returns (s1, s2), s2 -1 for ``want`` 1."""
-        s1 = int(rank.argmin())  # ties: the lowest slot, deterministically
-        r1 = rank[s1]
-        rank[s1] = np.inf  # (rank is scratch, rewritten by the next input)
-        s2 = int(rank.argmin())
-        r2 = rank[s2]
-        if want == 2:
-            rank[s2] = np.inf
-            r3 = rank.min()
-            rank[s2] = r2
-        rank[s1] = r1
-        w_max = float(self._half_sq[self._slots()].max())
-        b2 = self._fstate[_k.F_RANK_BOUND] * (math.sqrt(2.0 * w_max) + math.sqrt(2.0 * half_xx)) ** 2
-        if r2 - r1 > b2 and (want == 1 or r3 - r2 > b2):
-            return s1, (s2 if want == 2 else -1)
-        candidates = np.flatnonzero(rank <= (r1 if want == 1 else r2) + b2)  # ascending slots; free: +inf
-        diff = np.subtract(self._x, self._w[candidates], dtype=np.float64)
-        exact = np.einsum("ij,ij->i", diff, diff)
-        ranked = candidates[np.lexsort((candidates, exact))]
-        return int(ranked[0]), (int(ranked[1]) if want == 2 else -1)
+                    flush_row(self._rows[slot])
 
     def _place_start_node(self) -> "GrowingNeuralGas":
         """start="data": the input in the buffers becomes a start node, joined to the
@@ -592,40 +425,12 @@ class GrowingNeuralGas:
         return self
 
     def _insert_node(self) -> tuple[int, int, int] | None:
-        """Algorithm 1's insertion; (u, v, r), or None when u has no neighbour."""
-        err, ages, rows = self._err, self._ages, self._rows
-        # "find node u with largest error" (ties: lowest slot).
-        u = int(err.argmax())
-        nu = self._neighbours(u)
-        if not nu:
-            # u has no neighbour to insert towards. Isolated nodes were removed just
-            # before, so this only happens for a memory loaded from a file that holds
-            # isolated nodes: the insertion is skipped for this iteration.
-            return None
-        # "for all neighbors of u do find node v with largest error" (ties: lowest slot).
-        v = max(nu, key=lambda j: (err[j], -j))
-        # "insert a new node r between u and v": halfway, weights and provenance (the
-        # mean of two simplex rows is on the simplex).
-        r = self._free_slot()
-        row_r = rows[r]
-        np.add(rows[u], rows[v], out=row_r)
-        np.multiply(row_r, 0.5, out=row_r)
-        w_r = self._w[r]
-        self._half_sq[r] = 0.5 * float(w_r.dot(w_r))
-        self._wins[r] = 0
-        self._live[r] = 1
-        self._n_live += 1
-        self._slots_cache = None
-        # "create edges between u and r, and v and r"; "remove edge between u and v".
-        ages[u, v] = ages[v, u] = -1
-        ages[u, r] = ages[r, u] = 0
-        ages[v, r] = ages[r, v] = 0
-        # "decrease the error variables of u and v"; "set the error of node r" to u's
-        # new error (Fritzke).
-        err[u] *= self.params.alpha
-        err[v] *= self.params.alpha
-        err[r] = err[u]
-        return u, v, r
+        """Algorithm 1's insertion (:func:`memory.numpy_step.insert_node`); (u, v, r), or
+        None when u has no neighbour."""
+        done = insert_node(self._rows, self._fstate, self._istate)
+        if done is not None:
+            self._slots_cache = None
+        return done
 
     def _renormalise_provenance(self) -> None:
         slots = self._slots()
@@ -771,7 +576,8 @@ class GrowingNeuralGas:
         xv[...] = np.asarray(x, dtype=np.float32)
         np.matmul(w_all, xv, dots)
         np.subtract(half_sq, dots, rank)
-        slot, _ = self._winners_exact(rank, 0.5 * float(x_dot(xv)), 1)
+        slot, _ = winners_exact(xv, w_all, rank, half_sq, self._slots(), 0.5 * float(x_dot(xv)),
+                                self._fstate[_k.F_RANK_BOUND], 1)
         return int(np.searchsorted(self._slots(), slot)), self._p[slot].copy()
 
     def match(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

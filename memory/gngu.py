@@ -4,7 +4,8 @@ The paper names non-stationary input as future work; the standard answer is Frit
 GNG-U (B. Fritzke, "A self-organizing network that can follow non-stationary
 distributions", ICANN 1997). Each node i keeps, beside its error, a **utility** U_i: how
 much the error would grow if i were gone. Every learning step of Algorithm 1, unchanged
-otherwise (:class:`memory.GrowingNeuralGas`, its numpy reference step), also does:
+otherwise (:class:`memory.GrowingNeuralGas`, its numpy reference step in
+:mod:`memory.numpy_step`), also does:
 
 1. with the error of s1: ``U_s1 += |x - w_s2|^2 - |x - w_s1|^2`` (before any node moves;
    s2 would win x without s1);

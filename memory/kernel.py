@@ -9,7 +9,7 @@ ageing of the winner's edges, the moves of the winner and its neighbours with th
 cached half norms, the denormal guard, the edge refresh and expiry, the removal of
 isolated nodes, the insertion and the error decay. It does, operation for operation, the
 float32 and float64 arithmetic of the numpy reference (``kernel="numpy"``, in
-:mod:`memory.gng`), in the same order; only the GEMV's summation may differ in its last
+:mod:`memory.numpy_step`, beside this module), in the same order; only the GEMV's summation may differ in its last
 bits from numpy's (another BLAS entry point, 16 more zero columns).
 
 What depends on numpy's own reductions (the provenance renormalisation every 32 steps,

@@ -1,6 +1,7 @@
-"""Where the GNG memory keeps its state, shared by :mod:`memory.gng` and the compiled step
-(:mod:`memory.kernel`), which is imported only when a memory with ``kernel="numba"`` is made
-(numba's import takes a few tenths of a second)."""
+"""Where the GNG memory keeps its state, shared by :mod:`memory.gng`, the numpy step
+(:mod:`memory.numpy_step`) and the compiled step (:mod:`memory.kernel`), which is imported
+only when a memory with ``kernel="numba"`` is made (numba's import takes a few tenths of a
+second)."""
 
 import numpy as np
 
@@ -15,7 +16,8 @@ F_HEADER = 8
 #: Flags returned by fit_step.
 SKIPPED, TOPOLOGY, RENORMALISE, FLUSH_ALL, BAD_INPUT = 1, 2, 4, 8, 16
 
-RENORMALISE_EVERY = 32     # as memory.gng's _RENORMALISE_EVERY
-FLUSH_EVERY_WINS = 8       # as memory.gng's _FLUSH_EVERY_WINS
-FLUSH_ALL_EVERY = 1024     # as memory.gng's _FLUSH_ALL_EVERY
-FLUSH_BELOW = np.float32(1e-20)  # numpy compares float32 rows with float32(1e-20)
+# The periodic work of both steps (why: memory.numpy_step, "Denormal guard").
+RENORMALISE_EVERY = 32     # provenance rows renormalised every this many learning steps
+FLUSH_EVERY_WINS = 8       # the winner's row flushed every this many of its wins
+FLUSH_ALL_EVERY = 1024     # every live row flushed every this many learning steps
+FLUSH_BELOW = np.float32(1e-20)  # values below this in magnitude flushed to 0

@@ -1,6 +1,6 @@
-"""The compiled GNG step (memory/kernel.py) against the numpy reference, the team's windows
-of rounds run robot by robot, the dataset source's block conversion, and numba's cache
-where the package directory cannot be written."""
+"""The compiled GNG step (memory/kernel.py) against the numpy reference (memory/numpy_step.py),
+the team's windows of rounds run robot by robot, the dataset source's block conversion, and
+numba's cache where the package directory cannot be written."""
 
 import os
 import shutil
