@@ -3,8 +3,9 @@
 :func:`report_numbers` computes them from the run results (and, where a number needs them,
 the run directories) into a plain dict: trends, team-size effect, share measures, fits,
 flows of foreign nodes, agreement of provenance and appearance, the blind robot, fill
-rounds, the GNG parameters of the runs' own config. The words are
-:mod:`team.experiments.report_sections`'; the files :mod:`team.experiments.report`'.
+rounds, the GNG parameters of the runs' own config. The report's words are in
+:mod:`team.experiments.report_sections`, its figures and files in
+:mod:`team.experiments.report`.
 """
 
 from __future__ import annotations
