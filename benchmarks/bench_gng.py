@@ -86,14 +86,17 @@ def dataset_stream(directory: Path, n_frames: int) -> np.ndarray:
     return (frames[:n_frames].reshape(-1, DIM) / 255.0).astype(np.float32)
 
 
-def time_ours(stream: np.ndarray, params: GNGParams, kernel: str = "numba") -> tuple[float, int, GrowingNeuralGas]:
+def time_ours(stream: np.ndarray, params: GNGParams, kernel: str = "numba",
+              clock=time.perf_counter) -> tuple[float, int, GrowingNeuralGas]:
+    """Seconds per input of ``partial_fit`` on ``stream`` by ``clock`` (wall; ``time.process_time``
+    for CPU seconds), the nodes reached and the memory."""
     gc.collect()  # no collection of earlier garbage inside the timing
     gng = GrowingNeuralGas(DIM, ["robot1", "noise"], params, random_state=0, kernel=kernel)
     fit = gng.partial_fit
-    t0 = time.perf_counter()
+    t0 = clock()
     for x in stream:
         fit(x, "robot1")
-    return (time.perf_counter() - t0) / len(stream), gng.n_nodes_, gng
+    return (clock() - t0) / len(stream), gng.n_nodes_, gng
 
 
 def time_minigng(stream: np.ndarray, params: GNGParams) -> float:
@@ -114,8 +117,9 @@ def time_minigng(stream: np.ndarray, params: GNGParams) -> float:
     return (time.perf_counter() - t0) / len(stream)
 
 
-def time_floor(stream: np.ndarray, n_nodes: int) -> float:
-    """Nearest-node search alone: GEMV with cached squared norms, then argmin."""
+def time_floor(stream: np.ndarray, n_nodes: int, clock=time.perf_counter) -> float:
+    """Nearest-node search alone: GEMV with cached squared norms, then argmin; seconds per
+    input by ``clock`` (wall; ``time.process_time`` for CPU seconds)."""
     gc.collect()  # no collection of earlier garbage inside the timing
     rng = np.random.default_rng(1)
     weights = stream[rng.choice(len(stream), n_nodes, replace=len(stream) < n_nodes)].copy()
@@ -123,13 +127,13 @@ def time_floor(stream: np.ndarray, n_nodes: int) -> float:
     dots = np.empty(n_nodes, dtype=np.float32)
     rank = np.empty(n_nodes, dtype=np.float64)
     sink = 0
-    t0 = time.perf_counter()
+    t0 = clock()
     for x in stream:
         np.matmul(weights, x, out=dots)
         np.multiply(dots, -2.0, out=rank)
         np.add(rank, sq_norms, out=rank)
         sink += int(rank.argmin())
-    return (time.perf_counter() - t0) / len(stream)
+    return (clock() - t0) / len(stream)
 
 
 def time_full_memory(stream: np.ndarray, max_nodes: int, n_timed: int, kernel: str = "numba") -> tuple[float, int]:
