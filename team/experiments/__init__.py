@@ -9,8 +9,10 @@
   central baselines;
 - ``sweep``: run specs, the resumable parallel runner, the CSV tables; ``engine``: where the
   runs go (the local pool, or a dask.distributed cluster);
-- ``reproduce``: the paper's section 4 (and the demo at a small scale); ``compare``: the
-  strategies study; ``links_study``: the links study;
+- ``study``: the one shape of a study (a grid of runs, its numbers, its report, its
+  figures: ``Study``, ``Plan``) and its driver (``run_study``); ``compare``: the strategies
+  study; ``links_study``: the links study; ``memories``: the memories study;
+  ``reproduce``: the paper's section 4 (and the demo at a small scale);
 - ``answer``: a finished run's memories read back and asked about images or a dataset
   (``robot-team query``);
 - ``report``, ``worth``, ``worth_figures``, ``fits``, ``stats``, ``plots``, ``figures``: the
@@ -37,6 +39,7 @@ _EXPORTS = {
     "RunSpec": "sweep", "SweepError": "sweep", "grid_specs": "sweep", "run_specs": "sweep",
     "write_tables": "sweep",
     "EngineError": "engine", "make_engine": "engine",
+    "Plan": "study", "Study": "study", "run_study": "study",
     "Scale": "reproduce",
     "CompareScale": "compare", "compare_strategies": "compare",
     "LinksScale": "links_study",

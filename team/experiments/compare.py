@@ -19,19 +19,18 @@ seed and dataset); the report says how many cells go which way.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from common.files import write_csv, write_json, write_text
 from team.experiments.plots import plt, save_atomic
 from team.experiments.report import jsonable
 from team.experiments.wording import LEVEL, and_list, fmt
 from team.experiments.reproduce import PAPER_PERIODS, PAPER_TEAMS, ensure_training_datasets, training_dirs
 from team.experiments.stats import bounded_mean_ci
-from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
+from team.experiments.study import Plan, Study, run_study
+from team.experiments.sweep import RunSpec, SweepError, team_of
 from team.experiments.worth import run_measures
 from team.strategies import STRATEGIES
 
@@ -314,29 +313,47 @@ CELL_COLUMNS = ["strategy", "team_size", "period", "samples"] + [f"{k}_{x}" for 
                                                                  ("mean", "lo", "hi")]
 
 
+class StrategiesStudy(Study):
+    """The strategies study (:class:`team.experiments.study.Study`): the grid and the death
+    runs of ``scale`` on its training datasets, recorded in ``--out`` (or reused)."""
+
+    command = "strategies"
+    report_name = "strategies_report.md"
+
+    def __init__(self, scale: CompareScale):
+        self.scale = scale
+
+    def validate(self) -> None:
+        self.scale.validate()
+
+    def plan(self, out: Path, progress: bool) -> Plan:
+        scale = self.scale
+        runs = plan(scale, out)
+        training, _, seconds = ensure_training_datasets(out, scale.datasets, scale.dataset_seed, scale.frames,
+                                                        progress)
+        return Plan({stage: [(ds, [s for s in runs[stage] if s.tags["dataset"] == k]) for k, ds in training.items()]
+                     for stage in ("grid", "deaths")}, timings={"datasets": seconds})
+
+    def numbers(self, out: Path, plan: Plan, results: dict) -> dict:
+        return compare_numbers(results, {stage: plan.specs(stage) for stage in plan.stages}, self.scale)
+
+    def figures(self, out: Path, nb: dict) -> list:
+        return [plot_compare(nb, out / "strategies.png")]
+
+    def tables(self, nb: dict) -> dict:
+        rows = [{"strategy": c["strategy"], "team_size": c["team_size"], "period": c["period"],
+                 "samples": c["samples"], **{f"{k}_{x}": f"{c[k][x]:.4f}" for k in MEASURES for x in ("mean", "lo", "hi")}}
+                for c in nb["cells"]]
+        return {"strategies_cells.csv": (CELL_COLUMNS, rows)}
+
+    def documents(self, nb: dict) -> dict:
+        return {"strategies_summary.json": jsonable(nb)}
+
+    def report(self, nb: dict) -> str:
+        return render_compare(nb)
+
+
 def compare_strategies(out: Path, scale: CompareScale, jobs: int = 2, progress: bool = True, engine=None) -> Path:
-    """``engine``: None for local processes, or a :class:`team.experiments.engine.DaskEngine`."""
-    scale.validate()
-    out = prepare_out(Path(out), "strategies")
-    if engine is not None:
-        engine.start()
-    runs = plan(scale, out)
-    training, _, seconds = ensure_training_datasets(out, scale.datasets, scale.dataset_seed, scale.frames, progress)
-    timings = {"datasets": seconds}
-    results = {}
-    for stage in ("grid", "deaths"):
-        start = time.perf_counter()
-        for k, ds in training.items():
-            specs = [s for s in runs[stage] if s.tags["dataset"] == k]
-            results.update(run_specs(ds, out, specs, jobs=jobs, progress=progress, engine=engine,
-                                     desc=f"{stage} (dataset {k + 1} of {len(training)})"))
-        timings[stage] = time.perf_counter() - start
-    nb = compare_numbers(results, runs, scale)
-    plot_compare(nb, out / "strategies.png")
-    rows = [{"strategy": c["strategy"], "team_size": c["team_size"], "period": c["period"], "samples": c["samples"],
-             **{f"{k}_{x}": f"{c[k][x]:.4f}" for k in MEASURES for x in ("mean", "lo", "hi")}} for c in nb["cells"]]
-    write_csv(out / "strategies_cells.csv", CELL_COLUMNS, rows)
-    write_json(out / "strategies_summary.json", jsonable(nb))
-    write_text(out / "strategies_report.md", render_compare(nb))
-    write_json(out / "timings.json", {k: round(v, 2) for k, v in timings.items()}, sort_keys=False)
-    return out
+    """The strategies study into ``out`` (:func:`team.experiments.study.run_study`);
+    ``engine``: None for local processes, or a :class:`team.experiments.engine.DaskEngine`."""
+    return run_study(StrategiesStudy(scale), out, jobs=jobs, progress=progress, engine=engine)

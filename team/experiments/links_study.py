@@ -20,20 +20,19 @@ paired difference (same seed and dataset) has an interval that excludes 0.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from common.files import write_csv, write_json, write_text
 from team.experiments.compare import sample_interval
 from team.experiments.plots import plt, save_atomic
 from team.experiments.queries import QUERY_STRIDE, QuerySet
 from team.experiments.report import jsonable
 from team.experiments.wording import LEVEL, fmt, signed
 from team.experiments.reproduce import ensure_training_datasets
-from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
+from team.experiments.study import Plan, Study, run_study
+from team.experiments.sweep import RunSpec, SweepError, team_of
 from team.experiments.worth import run_measures
 from team.links import CommsError, parse_comms
 
@@ -338,43 +337,71 @@ CELL_COLUMNS = ["axis", "value", "team_size", "relay", "samples"] + [f"{k}_{x}" 
                                                                       for x in ("mean", "lo", "hi")]
 
 
-def links_study(out: Path, scale: LinksScale, jobs: int = 2, progress: bool = True, dataset=None,
-                queries=None) -> Path:
-    """Record (or reuse) ``scale.datasets`` training datasets and their query datasets in
-    ``out`` (or use the given ``dataset`` and its held-out ``queries``, both opened
-    datasets), run every spec (resumably), write the CSV, figure, summary and report."""
-    scale.validate()
-    if (dataset is None) != (queries is None):
-        raise SweepError("--dataset and --queries go together: a study needs held-out queries for its dataset")
-    out = prepare_out(Path(out), "links")
-    timings = {"datasets": 0.0}
-    if dataset is not None:
-        if scale.frames > dataset.frames:
-            raise SweepError(f"--frames {scale.frames}: the dataset {dataset.path} has {dataset.frames} frames")
-        for n in scale.teams:
-            QuerySet(queries, team_of(n), QUERY_STRIDE, training=dataset)  # held out, with every robot: checked now
-        training, query_dirs = {0: dataset}, {0: queries.path}
-    else:
-        training, query_dirs, timings["datasets"] = ensure_training_datasets(out, scale.datasets, scale.dataset_seed,
-                                                                             scale.frames, progress)
-    specs = plan(scale, query_dirs)
-    start = time.perf_counter()
-    results = {}
-    for k, ds in training.items():
-        results.update(run_specs(ds, out, [s for s in specs if s.tags["dataset"] == k], jobs=jobs,
-                                 progress=progress, desc=f"links (dataset {k + 1} of {len(training)})"))
-    timings["runs"] = time.perf_counter() - start
-    nb = study_numbers(results, specs, scale)
-    nb["datasets"] = len(training)
-    plot_study(nb, out / "links.png")
-    rows = [{"axis": c["axis"], "value": "" if c["value"] is None else ("inf" if c["value"] == UNLIMITED
+def cell_rows(nb: dict) -> list:
+    """The rows of ``links_cells.csv`` (:data:`CELL_COLUMNS`)."""
+    return [{"axis": c["axis"], "value": "" if c["value"] is None else ("inf" if c["value"] == UNLIMITED
                                                                           else f"{c['value']:g}"),
              "team_size": c["team_size"], "relay": c["relay"], "samples": c["samples"],
              **{f"{k}_{x}": f"{c[k][x]:.4f}" for k in MEASURES for x in ("mean", "lo", "hi")}} for c in nb["cells"]]
-    write_csv(out / "links_cells.csv", CELL_COLUMNS, rows)
-    summary = {**nb, "cells": [{**c, "value": "unlimited" if c["value"] == UNLIMITED else c["value"]}
-                               for c in nb["cells"]]}
-    write_json(out / "links_summary.json", jsonable(summary))
-    write_text(out / "links_report.md", render_study(nb))
-    write_json(out / "timings.json", {k: round(v, 2) for k, v in timings.items()}, sort_keys=False)
-    return out
+
+
+class LinksStudy(Study):
+    """The links study (:class:`team.experiments.study.Study`): ``scale``'s runs on its
+    training datasets, recorded in ``--out`` (or reused), or on the given ``dataset`` with
+    its held-out ``queries`` (both opened datasets)."""
+
+    command = "links"
+    report_name = "links_report.md"
+
+    def __init__(self, scale: LinksScale, dataset=None, queries=None):
+        self.scale, self.dataset, self.queries = scale, dataset, queries
+
+    def validate(self) -> None:
+        self.scale.validate()
+        if (self.dataset is None) != (self.queries is None):
+            raise SweepError("--dataset and --queries go together: a study needs held-out queries for its dataset")
+
+    def plan(self, out: Path, progress: bool) -> Plan:
+        scale, dataset, queries = self.scale, self.dataset, self.queries
+        timings = {"datasets": 0.0}
+        if dataset is not None:
+            if scale.frames > dataset.frames:
+                raise SweepError(f"--frames {scale.frames}: the dataset {dataset.path} has {dataset.frames} frames")
+            for n in scale.teams:
+                QuerySet(queries, team_of(n), QUERY_STRIDE, training=dataset)  # held out, with every robot: checked now
+            training, query_dirs = {0: dataset}, {0: queries.path}
+        else:
+            training, query_dirs, timings["datasets"] = ensure_training_datasets(out, scale.datasets,
+                                                                                 scale.dataset_seed, scale.frames,
+                                                                                 progress)
+        specs = plan(scale, query_dirs)
+        return Plan({"runs": [(ds, [s for s in specs if s.tags["dataset"] == k]) for k, ds in training.items()]},
+                    timings=timings)
+
+    def numbers(self, out: Path, plan: Plan, results: dict) -> dict:
+        nb = study_numbers(results, plan.specs("runs"), self.scale)
+        nb["datasets"] = len(plan.stages["runs"])
+        return nb
+
+    def figures(self, out: Path, nb: dict) -> list:
+        return [plot_study(nb, out / "links.png")]
+
+    def tables(self, nb: dict) -> dict:
+        return {"links_cells.csv": (CELL_COLUMNS, cell_rows(nb))}
+
+    def documents(self, nb: dict) -> dict:
+        summary = {**nb, "cells": [{**c, "value": "unlimited" if c["value"] == UNLIMITED else c["value"]}
+                                   for c in nb["cells"]]}
+        return {"links_summary.json": jsonable(summary)}
+
+    def report(self, nb: dict) -> str:
+        return render_study(nb)
+
+
+def links_study(out: Path, scale: LinksScale, jobs: int = 2, progress: bool = True, dataset=None,
+                queries=None, engine=None) -> Path:
+    """Record (or reuse) ``scale.datasets`` training datasets and their query datasets in
+    ``out`` (or use the given ``dataset`` and its held-out ``queries``, both opened
+    datasets), run every spec (resumably), write the CSV, figure, summary and report
+    (:func:`team.experiments.study.run_study`)."""
+    return run_study(LinksStudy(scale, dataset, queries), out, jobs=jobs, progress=progress, engine=engine)

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.files import atomic_file, write_csv, write_figure, write_json
+from common.files import write_figure
 from memory import load_memory, make_memory
 from sim.config import SimConfig
 from sim.dataset import MANIFEST, open_dataset, record
@@ -41,7 +41,9 @@ from team.answers import DEFAULT_PERCENTILE, familiar, own_threshold
 from team.experiments.answer import load_run
 from team.experiments.baselines import Asker
 from team.experiments.queries import NodePlaces, QuerySet, memory_measures, own_inputs, unseen_queries
-from team.experiments.sweep import RunSpec, prepare_out, run_groups, team_of
+from team.experiments.study import Plan, Study
+from team.experiments.study import run_study as study_driver
+from team.experiments.sweep import RunSpec, team_of
 from team.experiments.wording import MIN_SAMPLES, difference, difference_text, fmt, say, share_interval
 from team.sources import DatasetSource
 from team.team import query_memories
@@ -201,47 +203,74 @@ def cells(samples: dict, rng) -> list:
     return rows
 
 
+CELL_COLUMNS = ["feature", "model", "budget", "team", "sharing", "rule", "samples", *MEASURE_NAMES, "us_per_input"]
+
+
+class MemoriesStudy(Study):
+    """The memories study (:class:`team.experiments.study.Study`): ``scale``'s grid over
+    ``datasets`` [(training, queries)], opened datasets. Its numbers are ``cells.json``'s
+    document; it writes no ``timings.json``."""
+
+    command = "memories"
+    timings_name = None
+
+    def __init__(self, scale: StudyScale, datasets):
+        self.scale, self.datasets = scale, list(datasets)
+
+    def plan(self, out: Path, progress: bool) -> Plan:
+        groups = []
+        for k, (training, qds) in enumerate(self.datasets):
+            rounds = self.scale.rounds or training.frames
+            groups.append((training, study_specs(self.scale, k, str(qds.path), rounds)))
+        return Plan({"memories": groups})
+
+    def numbers(self, out: Path, plan: Plan, results: dict) -> dict:
+        scale = self.scale
+        samples, timing = {}, {}
+        for k, (training, specs) in enumerate(plan.stages["memories"]):
+            qds = self.datasets[k][1]
+            for spec in specs:
+                run_dir = out / "runs" / spec.name
+                measured = cell_measures(run_dir, training, qds, scale.rules)
+                tags = spec.tags
+                for period_or_none, key in ((spec.period, "shared"), (NONE, NONE)):
+                    if key == NONE and spec.period != scale.periods[0]:
+                        continue  # the no-sharing baseline does not depend on the period: once per sample
+                    for rule, m in measured[key].items():
+                        samples.setdefault((spec.feature, tags["model"], tags["budget"], len(spec.team),
+                                            str(period_or_none), rule), []).append(m)
+                cell = (spec.feature, tags["model"], tags["budget"])
+                if cell not in timing:
+                    timing[cell] = time_per_input(spec, training)
+        rng = np.random.default_rng(np.random.SeedSequence(2024))
+        rows = cells(samples, rng)
+        for row in rows:
+            row["us_per_input"] = timing[(row["feature"], row["model"], row["budget"])]
+        return {"format": "robot-team-memories", "scale": {k: (list(v) if isinstance(v, tuple) else v)
+                                                           for k, v in scale.__dict__.items() if k != "extra"},
+                "percentile": DEFAULT_PERCENTILE, "datasets": [{"training": str(t.path), "queries": str(q.path)}
+                                                               for t, q in self.datasets],
+                "runs": len(results), "cells": rows}
+
+    def documents(self, doc: dict) -> dict:
+        return {"cells.json": doc}
+
+    def tables(self, doc: dict) -> dict:
+        return {"cells.csv": (CELL_COLUMNS, [{h: r[h]["mean"] if isinstance(r.get(h), dict) else r[h]
+                                              for h in CELL_COLUMNS} for r in doc["cells"]])}
+
+    def figures(self, out: Path, doc: dict) -> list:
+        draw_figures(out, doc["cells"])
+        return [out / name for name in ("recall_vs_bytes.png", "recall_vs_memory.png", "sharing_effect.png")]
+
+    def report(self, doc: dict) -> str:
+        return render_report(doc)
+
+
 def run_study(out: Path, scale: StudyScale, datasets, jobs: int = 2, progress: bool = True, engine=None) -> Path:
-    """Run (or resume) the study over ``datasets`` [(training, queries)] and write its outputs."""
-    out = prepare_out(Path(out), "memories")
-    groups = []
-    for k, (training, qds) in enumerate(datasets):
-        rounds = scale.rounds or training.frames
-        groups.append((training, study_specs(scale, k, str(qds.path), rounds)))
-    results = run_groups(out, groups, jobs=jobs, progress=progress, desc="memories", engine=engine)
-    samples, timing = {}, {}
-    for k, (training, specs) in enumerate(groups):
-        qds = datasets[k][1]
-        for spec in specs:
-            run_dir = out / "runs" / spec.name
-            measured = cell_measures(run_dir, training, qds, scale.rules)
-            tags = spec.tags
-            for period_or_none, key in ((spec.period, "shared"), (NONE, NONE)):
-                if key == NONE and spec.period != scale.periods[0]:
-                    continue  # the no-sharing baseline does not depend on the period: once per sample
-                for rule, m in measured[key].items():
-                    samples.setdefault((spec.feature, tags["model"], tags["budget"], len(spec.team),
-                                        str(period_or_none), rule), []).append(m)
-            cell = (spec.feature, tags["model"], tags["budget"])
-            if cell not in timing:
-                timing[cell] = time_per_input(spec, training)
-    rng = np.random.default_rng(np.random.SeedSequence(2024))
-    rows = cells(samples, rng)
-    for row in rows:
-        row["us_per_input"] = timing[(row["feature"], row["model"], row["budget"])]
-    doc = {"format": "robot-team-memories", "scale": {k: (list(v) if isinstance(v, tuple) else v)
-                                                     for k, v in scale.__dict__.items() if k != "extra"},
-           "percentile": DEFAULT_PERCENTILE, "datasets": [{"training": str(t.path), "queries": str(q.path)}
-                                                         for t, q in datasets],
-           "runs": len(results), "cells": rows}
-    write_json(out / "cells.json", doc)
-    header = ["feature", "model", "budget", "team", "sharing", "rule", "samples", *MEASURE_NAMES, "us_per_input"]
-    write_csv(out / "cells.csv", header, [{h: r[h]["mean"] if isinstance(r.get(h), dict) else r[h] for h in header}
-                                          for r in rows])
-    draw_figures(out, rows)
-    with atomic_file(out / "report.md", "w") as f:
-        f.write(render_report(doc))
-    return out
+    """Run (or resume) the study over ``datasets`` [(training, queries)] and write its outputs
+    (:func:`team.experiments.study.run_study`)."""
+    return study_driver(MemoriesStudy(scale, datasets), out, jobs=jobs, progress=progress, engine=engine)
 
 
 # ------------------------------------------------------------------ the report
@@ -385,5 +414,5 @@ def recorded_pairs(out: Path, scale_name: str, progress: bool = True) -> list:
     return pairs
 
 
-__all__ = ["DEMO", "MODELS", "SCALES", "STUDY_DATASETS", "recorded_pairs", "StudyScale", "cell_measures", "cells", "draw_figures", "memory_text",
-           "open_pairs", "pareto", "render_report", "run_study", "sharing_effects", "study_specs", "time_per_input"]
+__all__ = ["CELL_COLUMNS", "DEMO", "MODELS", "MemoriesStudy", "SCALES", "STUDY_DATASETS", "recorded_pairs",
+           "StudyScale", "cell_measures", "cells", "draw_figures", "memory_text", "open_pairs", "pareto", "render_report", "run_study", "sharing_effects", "study_specs", "time_per_input"]

@@ -227,7 +227,11 @@ def plan(scale: Scale, out: Path = Path(".")) -> dict:
 def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, name: str = "reproduce",
               engine=None) -> Path:
     """``engine``: None for local processes, or a :class:`team.experiments.engine.DaskEngine`
-    (connected here, before any work, so that an unreachable scheduler fails at once)."""
+    (connected here, before any work, so that an unreachable scheduler fails at once).
+
+    Not a :class:`team.experiments.study.Study`: its datasets are recorded on the pool of
+    workers that then runs every stage at once, each stage timed by its runs' CPU seconds,
+    and :func:`team.experiments.report.write_report` writes its tables, summary and figures."""
     scale.validate()
     plan(scale)  # every argument is checked before any work
     out = prepare_out(Path(out), name)
