@@ -588,7 +588,10 @@ class Team:
     (:class:`team.links.Places`) says where the robots are, for its range and walls, and
     the rounds per second, for its bandwidth."""
 
-    def __init__(self, config: TeamConfig, observers=(), places=None):
+    def __init__(self, config: TeamConfig, observers=(), places=None, *, read_back: bool = False):
+        """``read_back``: a team read back from a finished run's files, to answer queries
+        (:func:`team.experiments.answer.load_run`): it sends nothing, so its bus is the plain
+        one even when the run had a link model (whose range and walls need positions)."""
         config.validate()
         self.config = config
         self.observers = tuple(observers)
@@ -599,7 +602,8 @@ class Team:
                        for rid in config.members]
         spec = config.comms_spec()
         names = [r.name for r in self.robots]
-        self.bus = KeyframeBus(names) if spec is None else LinkedBus(names, spec, config.seed, places)
+        self.bus = (KeyframeBus(names) if spec is None or read_back
+                    else LinkedBus(names, spec, config.seed, places))
         self.digest_bus = KeyframeBus([r.name for r in self.robots])  # digests: used by "targeted" only
         self._digest_every = config.digest_every if config.uses_digests else 0
         self._by_name = {r.name: r for r in self.robots}

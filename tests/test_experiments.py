@@ -173,3 +173,16 @@ def test_reproduce_writes_figures_fits_and_report(small_dataset, tmp_path, monke
         assert (page.parent / "results" / name).read_bytes() == (tmp_path / name).read_bytes()
     assert "results/figure5.png" in text and "results/worth_vs_period.png" in text
     assert make_results.main([str(tmp_path / "runs"), "--out", str(page)]) == 2     # not a reproduce directory
+    # --memories: the memories study on the reproduction's own datasets, its headline table
+    # the last section of report.md (once, however often it is run), the rest of it unchanged.
+    from team.commands.experiments import memories_stage
+    from team.experiments.memories import DEMO, HEADLINE_TITLE
+    study = memories_stage(tmp_path, DEMO, 2, 3, jobs=2, progress=False)
+    doc = json.loads((study / "cells.json").read_text())
+    assert [d["training"] for d in doc["datasets"]] == [str(tmp_path / "dataset"), str(tmp_path / "dataset_d1")]
+    assert {c["samples"] for c in doc["cells"]} == {2}
+    with_table = (tmp_path / "report.md").read_text()
+    assert with_table.startswith(report.rstrip("\n")) and with_table.count(HEADLINE_TITLE) == 1
+    assert "| pixels | gng | 50 |" in with_table and "| pixels | frames | 50 |" in with_table
+    memories_stage(tmp_path, DEMO, 2, 3, jobs=2, progress=False)   # resumed: the same section, once
+    assert (tmp_path / "report.md").read_text() == with_table

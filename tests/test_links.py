@@ -316,6 +316,15 @@ def test_the_links_study_writes_its_cells_figure_and_report(small_dataset, query
     assert "Team of 3, relay 0: teammate % is lower at P = 1 than on the unlimited link" in report
     assert (out / "links.png").stat().st_size > 10_000
     assert json.loads((out / "links_summary.json").read_text())["teams"] == [3]
+    # Resumed, no run is redone: a run with --comms range reads back as complete (its team,
+    # read back to answer queries, needs no positions: it sends nothing).
+    from team.experiments import complete_result
+    runs = sorted(p for p in (out / "runs").iterdir() if p.is_dir())
+    assert any("range" in json.loads((p / "result.json").read_text())["config"].get("comms", "") for p in runs)
+    assert all(complete_result(p) is not None for p in runs)
+    stamps = {p.name: (p / "result.json").stat().st_mtime_ns for p in runs}
+    links_study(tmp_path / "links", scale, jobs=1, progress=False, dataset=small_dataset, queries=query_dataset)
+    assert {p.name: (p / "result.json").stat().st_mtime_ns for p in runs} == stamps
 
 
 def test_a_dead_robot_gets_nothing_and_its_queue_is_lost_and_the_fates_still_add_up():

@@ -5,8 +5,8 @@ import json
 
 import numpy as np
 
-from conftest import run_cli
-from team.experiments.memories import MEASURE_NAMES, pareto, render_report
+from conftest import cli, run_cli
+from team.experiments.memories import MEASURE_NAMES, headline, pareto, render_report
 
 
 def test_the_demo_study_runs_and_resumes(small_dataset, query_dataset, tmp_path):
@@ -61,7 +61,42 @@ def test_the_reports_words_flip_with_its_numbers():
     mixed = [50.0, 55.0, 45.0, 52.0, 48.0, 50.0]
     assert "no clear difference between sharing and not" in _words(mixed, list(reversed(mixed)))
     assert "too few samples for a verdict" in _words(high[:2], low[:2])
+    # the headline table's verdict column follows the same numbers
+    head = "\n".join(headline({"cells": [_row("5", high), _row("none", low)]}))
+    assert "| pixels | gng | 50 | 60.0 [40.0, 60.0] | " not in head and "| helps (+" in head
+    assert "| costs (-" in "\n".join(headline({"cells": [_row("5", low), _row("none", high)]}))
+    assert "no verdict (too few samples)" in "\n".join(headline({"cells": [_row("5", high[:2]), _row("none", low[:2])]}))
 
 
 def test_the_pareto_front_keeps_the_points_no_other_beats():
     assert pareto([(1, 10), (2, 5), (3, 20), (0, 1), (4, 20)]) == [(0, 1), (1, 10), (3, 20)]
+
+
+def test_the_study_records_its_own_datasets_into_a_new_directory(tmp_path, monkeypatch):
+    # Without --dataset the study records its own pair into --out/datasets first: the
+    # directory must be taken as the study's, not refused as "holds files of another kind".
+    from team.experiments import memories
+    monkeypatch.setitem(memories.STUDY_DATASETS, "demo", ([(31, 32)], 20))
+    out = tmp_path / "study"
+    res = cli("memories", "--scale", "demo", "--out", out, "--jobs", 1, "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in (out / "datasets").iterdir()) == ["seed31_20", "seed32_20"]
+    doc = json.loads((out / "cells.json").read_text())
+    assert doc["datasets"] == [{"training": str(out / "datasets" / "seed31_20"),
+                                "queries": str(out / "datasets" / "seed32_20")}]
+    assert {c["model"] for c in doc["cells"]} == {"gng", "frames"}
+
+
+def test_a_team_that_leaves_no_area_unseen_is_refused_before_any_run(small_dataset, query_dataset, tmp_path):
+    out = tmp_path / "study"
+    res = cli("memories", "--scale", "demo", "--teams", 5, "--dataset", small_dataset.path, "--queries",
+              query_dataset.path, "--out", out, "--quiet")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "leaves no area unseen" in res.stderr and "--teams" in res.stderr
+    assert not (out / "runs").exists() or not any((out / "runs").iterdir())
+
+
+def test_a_team_of_five_records_a_campus_of_six_areas():
+    from team.experiments.memories import study_areas
+    assert study_areas((3,)) is None and study_areas((3, 4)) is None
+    assert study_areas((3, 5)) == 6 and study_areas((7,)) == 8

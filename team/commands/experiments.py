@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -9,6 +10,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from common.errors import InputError
+from common.files import write_text
+from sim.areas import MAX_AREAS
 from sim.dataset import open_dataset
 from team.commands.learn import (add_comms_option, add_event_options, add_query_options, add_strategy_options, comms_of,
                                   events_of, strategy_of)
@@ -16,14 +19,19 @@ from team.commands.options import add_memory_options, answer_of, memory_of, memo
 from team.commands.options import add_quiet, int_list, positive
 from team.experiments.compare import CompareScale, compare_strategies
 from team.experiments.engine import ENGINES, make_engine
-from team.experiments.memories import SCALES, open_pairs, recorded_pairs, run_study
+from team.experiments.memories import DEMO as MEMORIES_DEMO
+from team.experiments.memories import REPRODUCE as MEMORIES_AT_REPRODUCE
+from team.experiments.memories import SCALES, open_pairs, recorded_pairs, run_study, with_headline
 from team.experiments.queries import QuerySet
-from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce
+from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce, training_dirs
 from team.experiments.sweep import (check_dataset_fits, curves, grid_specs, prepare_out, run_specs, team_of,
                                     write_tables)
 from team.strategies import STRATEGIES
 
 DEFAULT_JOBS = os.cpu_count() or 1
+
+#: The largest team of the memories study: one area of its campus stays unseen.
+MAX_STUDY_TEAM = MAX_AREAS - 1
 
 
 def cmd_sweep(args) -> int:
@@ -71,11 +79,29 @@ def engine_of(args):
             engine.close()
 
 
+def memories_stage(out: Path, scale, count: int, first_seed: int, jobs: int, progress: bool, engine=None) -> Path:
+    """``--memories``: the memories study on a finished reproduction's datasets (each with its
+    query dataset) into ``out/memories``, and its headline table as the last section of
+    ``out/report.md``."""
+    pairs = [(open_dataset(out / d["train"]), open_dataset(out / d["queries"]))
+             for d in training_dirs(count, first_seed)]
+    study = run_study(out / "memories", scale, pairs, jobs=jobs, progress=progress, engine=engine)
+    doc = json.loads((study / "cells.json").read_text())
+    report = out / "report.md"
+    write_text(report, with_headline(report.read_text(), doc, "memories/report.md"))
+    return study
+
+
 def cmd_reproduce(args) -> int:
     start = time.perf_counter()
+    scale = Scale(seeds=args.seeds, datasets=args.datasets)
     with engine_of(args) as engine:
-        out = reproduce(Path(args.out), Scale(seeds=args.seeds, datasets=args.datasets), jobs=args.jobs,
-                        progress=not args.quiet, engine=engine)
+        out = reproduce(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet, engine=engine)
+        if args.memories:
+            if engine is not None:
+                engine.start()
+            memories_stage(out, MEMORIES_AT_REPRODUCE, scale.datasets, scale.dataset_seed, args.jobs,
+                           not args.quiet, engine)
     timings = json.loads((out / "timings.json").read_text())
     print(f"reproduced in {time.perf_counter() - start:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in timings.items())})")
     print(f"report: {out / 'report.md'}; Figure 5: {out / 'figure5.png'}; fits: {out / 'fits.json'}")
@@ -97,6 +123,8 @@ def cmd_strategies(args) -> int:
 def cmd_demo(args) -> int:
     start = time.perf_counter()
     out = reproduce(Path(args.out), DEMO_SCALE, jobs=args.jobs, progress=not args.quiet, name="demo")
+    if args.memories:
+        memories_stage(out, MEMORIES_DEMO, DEMO_SCALE.datasets, DEMO_SCALE.dataset_seed, args.jobs, not args.quiet)
     print(f"demo finished in {time.perf_counter() - start:.0f} s. Look at:")
     print(f"  {out / 'report.md'}              our numbers beside the paper's")
     print(f"  {out / 'figure5.png'}            share % against sharing period (paper's Figure 5)")
@@ -109,6 +137,11 @@ def cmd_demo(args) -> int:
 def cmd_memories(args) -> int:
     start = time.perf_counter()
     scale = SCALES[args.scale]
+    if args.teams is not None:
+        if max(args.teams) > MAX_STUDY_TEAM:
+            raise InputError(f"--teams {','.join(map(str, args.teams))}: the study's teams have at most "
+                             f"{MAX_STUDY_TEAM} robots (one area of its campus stays unseen); give smaller teams")
+        scale = dataclasses.replace(scale, teams=tuple(args.teams))
     if (args.dataset is None) != (args.queries is None):
         raise InputError("give --dataset and --queries together (a training dataset of robots 1-5 and a held-out one "
                          "of another seed), or neither (the study records its own)")
@@ -118,7 +151,8 @@ def cmd_memories(args) -> int:
         if args.dataset is not None:
             pairs = open_pairs([args.dataset], [args.queries])
         else:
-            pairs = recorded_pairs(Path(args.out), args.scale, progress=not args.quiet)
+            pairs = recorded_pairs(Path(args.out), args.scale, progress=not args.quiet, teams=scale.teams,
+                                   jobs=min(args.jobs, 2))
         out = run_study(Path(args.out), scale, pairs, jobs=args.jobs, progress=not args.quiet, engine=engine)
     print(f"memories study ({args.scale} scale) in {time.perf_counter() - start:.0f} s: {out / 'report.md'}, "
           f"{out / 'cells.csv'}, {out / 'recall_vs_bytes.png'}, {out / 'recall_vs_memory.png'}, "
@@ -166,6 +200,10 @@ def add_commands(sub) -> None:
                    help="training datasets recorded with different seeds, each with a query dataset (default 3)")
     add_engine_options(p)
     add_quiet(p)
+    p.add_argument("--memories", action="store_true",
+                   help="then the memories study on the reproduction's datasets (every model on pixels at 50 nodes, "
+                        "period 5, nearest and expert, 2 seeds each) into OUT/memories, its headline table the last "
+                        "section of report.md (off by default: the default outputs stay as they were)")
     p.set_defaults(func=cmd_reproduce, paths=("out",))
 
     p = sub.add_parser("strategies", help="every sharing strategy on the paper's grid, with queries and a death")
@@ -185,8 +223,11 @@ def add_commands(sub) -> None:
     p = sub.add_parser("memories", help="one study of what each memory design is worth to the team (resumable)")
     p.add_argument("--out", required=True)
     p.add_argument("--scale", choices=sorted(SCALES), default="default",
-                   help="the grid: default (every model, pixels and hog, 50 and 200 nodes, periods 5 and 55, 3 seeds "
-                        "x 2 datasets) or demo (gng and frames, pixels, 50 nodes, period 5: a few minutes)")
+                   help="the grid: default (every model, pixels, hog and phog, 50 and 200 nodes, periods 5, 15 and 55, "
+                        "teams of 3, 3 seeds x 2 datasets) or demo (gng and frames, pixels, 50 nodes, period 5: a few minutes)")
+    p.add_argument("--teams", type=int_list("--teams", minimum=2), default=None,
+                   help="team sizes (default 3; a team of more than 4 makes the study record campuses of one "
+                        "area more, so that an area stays unseen)")
     p.add_argument("--dataset", default=None, help="a training dataset of robots 1-5 (default: the study records its own)")
     p.add_argument("--queries", default=None, help="its held-out query dataset (another seed), with --dataset")
     add_engine_options(p)
@@ -196,5 +237,8 @@ def add_commands(sub) -> None:
     p = sub.add_parser("demo", help="the reproduce pipeline at a small scale (a few minutes)")
     p.add_argument("--out", required=True)
     p.add_argument("--jobs", type=positive("--jobs"), default=DEFAULT_JOBS, help=jobs_help)
+    p.add_argument("--memories", action="store_true",
+                   help="then a small memories study (gng and frames, pixels, 50 nodes, period 5, one seed) on the "
+                        "demo's dataset into OUT/memories, its headline table the last section of report.md")
     add_quiet(p)
     p.set_defaults(func=cmd_demo, paths=("out",))

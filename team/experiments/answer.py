@@ -241,7 +241,7 @@ def load_run(run_dir) -> RunMemories:
         alive = _alive(result, path, config.members)
     except InputError as exc:  # SchemaError, TeamConfigError: the document names the key
         raise AnswerError(f"{exc}: {_damaged_fix()}") from None
-    team = Team(config)  # its fresh memories are replaced by the run's, just below
+    team = Team(config, read_back=True)  # its fresh memories are replaced by the run's, just below
     present = sorted(p.name for p in run_dir.glob("robot*_memory.npz"))
     for robot in team.robots:
         file = run_dir / f"{robot.name}_memory.npz"

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from common.files import write_figure
 from memory import load_memory, make_memory
@@ -40,10 +41,10 @@ from sim.dataset import MANIFEST, open_dataset, record
 from team.answers import DEFAULT_PERCENTILE, familiar, own_threshold
 from team.experiments.answer import load_run
 from team.experiments.baselines import Asker
-from team.experiments.queries import NodePlaces, QuerySet, memory_measures, own_inputs, unseen_queries
+from team.experiments.queries import NodePlaces, QueryError, QuerySet, memory_measures, own_inputs, unseen_queries
 from team.experiments.study import Plan, Study
 from team.experiments.study import run_study as study_driver
-from team.experiments.sweep import RunSpec, team_of
+from team.experiments.sweep import RunPool, RunSpec, prepare_out, team_of
 from team.experiments.wording import MIN_SAMPLES, difference, difference_text, fmt, say, share_interval
 from team.sources import DatasetSource
 from team.team import query_memories
@@ -56,9 +57,9 @@ NONE = "none"
 class StudyScale:
     """The study's grid."""
     models: tuple = MODELS
-    features: tuple = ("pixels", "hog")
+    features: tuple = ("pixels", "hog", "phog")
     budgets: tuple = (50, 200)
-    periods: tuple = (5, 55)
+    periods: tuple = (5, 15, 55)
     rules: tuple = ("nearest", "vote:5", "expert")
     teams: tuple = (3,)
     seeds: int = 3
@@ -71,6 +72,21 @@ class StudyScale:
 DEMO = StudyScale(models=("gng", "frames"), features=("pixels",), budgets=(50,), periods=(5,),
                   rules=("nearest", "expert"), teams=(3,), seeds=1)
 SCALES = {"default": StudyScale(), "demo": DEMO}
+#: The study at ``reproduce --memories``'s scale: every model on pixels at 50 nodes, period 5,
+#: nearest and expert, 2 seeds on each of the reproduction's datasets (6 samples at 3 datasets).
+REPRODUCE = StudyScale(features=("pixels",), budgets=(50,), periods=(5,), rules=("nearest", "expert"), seeds=2)
+HEADLINE_TITLE = "## What each memory is worth to the team (robot-team memories)"
+
+
+def with_headline(report: str, doc: dict, where: str) -> str:
+    """``report`` (a reproduction's report.md) with the memories study's headline table as
+    its last section (replacing one there already), pointing at the study's own report."""
+    if HEADLINE_TITLE in report:
+        report = report[:report.index(HEADLINE_TITLE)].rstrip("\n") + "\n"
+    lines = ["", HEADLINE_TITLE, "", f"{doc['runs']} runs of the memories study on this reproduction's datasets "
+             f"({len(doc['datasets'])}), with its held-out queries; the whole study, every cell and its figures: "
+             f"{where}.", "", *headline(doc), ""]
+    return report.rstrip("\n") + "\n" + "\n".join(lines)
 
 
 def memory_text(model: str, budget: int) -> str:
@@ -106,16 +122,38 @@ def _askers(run_dir: Path, run, shared: bool) -> list:
                   r.sources, own=r.name) for r in run.team.living]
 
 
-def cell_measures(run_dir: Path, training, qds, rules, percentile: float = DEFAULT_PERCENTILE) -> dict:
-    """{sharing ("shared" / "none"): {rule: measures}} of one finished run."""
-    run = load_run(run_dir)
-    config = run.config
-    queries = QuerySet(qds, config.team, run.result["queries"]["stride"], training=training, feature=config.feature)
-    unseen = unseen_queries(training, qds, config.team, queries.stride, config.feature)
-    source = DatasetSource(training, config.team, config.rounds, feature=config.feature)
+def measure_context(training, qds, team, stride: int, feature: str, rounds: int) -> dict:
+    """What every run of one (training, queries, team, stride, feature, rounds) is measured
+    against, made once for all of them: the held-out queries of the team's areas, the
+    queries of the areas no member saw, the training frames' places and each robot's own
+    training inputs (the familiarity calibration's)."""
+    queries = QuerySet(qds, team, stride, training=training, feature=feature)
+    unseen = unseen_queries(training, qds, team, stride, feature)
+    source = DatasetSource(training, team, rounds, feature=feature)
     vectors = source.recorded_vectors()
     places = NodePlaces(source.recorded(), source.poses(), vectors=vectors)
-    inputs = own_inputs(config, source.recorded(), vectors)
+    return {"queries": queries, "unseen": unseen, "places": places, "vectors": vectors,
+            "recorded": source.recorded()}
+
+
+def _context_key(config, stride: int) -> tuple:
+    return tuple(config.team), int(stride), config.feature, int(config.rounds)
+
+
+def cell_measures(run_dir: Path, training, qds, rules, percentile: float = DEFAULT_PERCENTILE,
+                  contexts: dict | None = None) -> dict:
+    """{sharing ("shared" / "none"): {rule: measures}} of one finished run. ``contexts``, a
+    dict kept across calls, holds each :func:`measure_context` once (the same numbers)."""
+    run = load_run(run_dir)
+    config = run.config
+    stride = run.result["queries"]["stride"]
+    key = _context_key(config, stride)
+    contexts = {} if contexts is None else contexts
+    if key not in contexts:
+        contexts[key] = measure_context(training, qds, config.team, stride, config.feature, config.rounds)
+    ctx = contexts[key]
+    queries, unseen, places = ctx["queries"], ctx["unseen"], ctx["places"]
+    inputs = own_inputs(config, ctx["recorded"], ctx["vectors"])
     own_area = {r["name"]: r["area"] for r in run.result["robots"]}
     bandwidth = run.result["bandwidth"]["robots"]
     out = {}
@@ -146,6 +184,45 @@ def cell_measures(run_dir: Path, training, qds, rules, percentile: float = DEFAU
                 "bytes_per_robot_per_s": sent, "memory_bytes": memory_bytes}
         out["shared" if shared else NONE] = by_rule
     return out
+
+
+def measure_group(training_path: str, queries_path: str, run_dirs, rules, percentile: float = DEFAULT_PERCENTILE) -> list:
+    """:func:`cell_measures` of each run of ``run_dirs`` (runs of one dataset pair), their
+    contexts made once: what one worker process measures of the study."""
+    training, qds = open_dataset(training_path), open_dataset(queries_path)
+    contexts = {}
+    return [cell_measures(Path(d), training, qds, rules, percentile, contexts=contexts) for d in run_dirs]
+
+
+def measure_runs(out: Path, groups, datasets, rules, jobs: int = 2, progress: bool = True) -> dict:
+    """Every run's :func:`cell_measures`, by spec name: the runs of one dataset, feature and
+    team size go to one worker together (their queries, places and calibration inputs are
+    made once), on ``jobs`` local processes."""
+    batches = {}
+    for k, (_training, specs) in enumerate(groups):
+        for spec in specs:
+            batches.setdefault((k, spec.feature, len(spec.team)), []).append(spec.name)
+    calls = [(measure_group, (str(datasets[k][0].path), str(datasets[k][1].path),
+                              [str(out / "runs" / name) for name in names], tuple(rules)), names)
+             for (k, _f, _n), names in batches.items()]
+    measured = {}
+    bar = tqdm(total=sum(len(names) for names in batches.values()), desc="measuring", unit="run",
+               disable=not progress, dynamic_ncols=True, leave=False)
+
+    def done(names, values) -> None:
+        measured.update(zip(names, values))
+        bar.update(len(names))
+
+    try:
+        if jobs <= 1:
+            for fn, args, names in calls:
+                done(names, fn(*args))
+        else:
+            with RunPool(jobs) as pool:
+                pool.call(calls, done)
+    finally:
+        bar.close()
+    return measured
 
 
 def time_per_input(spec: RunSpec, training, inputs: int = 200) -> float:
@@ -214,8 +291,16 @@ class MemoriesStudy(Study):
     command = "memories"
     timings_name = None
 
-    def __init__(self, scale: StudyScale, datasets):
+    def __init__(self, scale: StudyScale, datasets, jobs: int = 2, progress: bool = True):
         self.scale, self.datasets = scale, list(datasets)
+        self.jobs, self.progress = jobs, progress
+
+    def validate(self) -> None:
+        for training, _qds in self.datasets:
+            if len(training.robots) <= max(self.scale.teams):
+                raise QueryError(f"a team of {max(self.scale.teams)} on {training.path} ({len(training.robots)} "
+                                 f"robots) leaves no area unseen, and the familiarity verdict is measured on one: give "
+                                 f"datasets with more robots (dataset --areas N --robots 1,...,N) or smaller --teams")
 
     def plan(self, out: Path, progress: bool) -> Plan:
         groups = []
@@ -226,12 +311,12 @@ class MemoriesStudy(Study):
 
     def numbers(self, out: Path, plan: Plan, results: dict) -> dict:
         scale = self.scale
+        groups = plan.stages["memories"]
+        measured_runs = measure_runs(out, groups, self.datasets, scale.rules, jobs=self.jobs, progress=self.progress)
         samples, timing = {}, {}
-        for k, (training, specs) in enumerate(plan.stages["memories"]):
-            qds = self.datasets[k][1]
+        for k, (training, specs) in enumerate(groups):
             for spec in specs:
-                run_dir = out / "runs" / spec.name
-                measured = cell_measures(run_dir, training, qds, scale.rules)
+                measured = measured_runs[spec.name]
                 tags = spec.tags
                 for period_or_none, key in ((spec.period, "shared"), (NONE, NONE)):
                     if key == NONE and spec.period != scale.periods[0]:
@@ -270,7 +355,8 @@ class MemoriesStudy(Study):
 def run_study(out: Path, scale: StudyScale, datasets, jobs: int = 2, progress: bool = True, engine=None) -> Path:
     """Run (or resume) the study over ``datasets`` [(training, queries)] and write its outputs
     (:func:`team.experiments.study.run_study`)."""
-    return study_driver(MemoriesStudy(scale, datasets), out, jobs=jobs, progress=progress, engine=engine)
+    return study_driver(MemoriesStudy(scale, datasets, jobs=jobs, progress=progress), out, jobs=jobs,
+                        progress=progress, engine=engine)
 
 
 # ------------------------------------------------------------------ the report
@@ -298,6 +384,49 @@ def sharing_effects(rows: list, rule: str = "nearest") -> list:
     return out
 
 
+def headline(doc: dict, rule: str = "nearest") -> list[str]:
+    """The study's headline table (markdown lines): for the smallest team under ``rule``,
+    one row per feature, model and budget: team place recall without sharing and at each
+    sharing period (mean and 95% interval), the paired difference of the first period
+    against none in words chosen by its interval, the bytes each robot sends at that
+    period, the memory bytes per robot and the unfamiliar recall (the share of queries of
+    unseen areas called unfamiliar) at that period."""
+    rows = [r for r in doc["cells"] if r["rule"] == rule]
+    if not rows:
+        return []
+    team = min(r["team"] for r in rows)
+    rows = [r for r in rows if r["team"] == team]
+    periods = sorted({r["sharing"] for r in rows if r["sharing"] != NONE}, key=int)
+    index = {(r["feature"], r["model"], r["budget"], r["sharing"]): r for r in rows}
+    effects = {(e["feature"], e["model"], e["budget"], e["period"]): e["difference"]
+               for e in sharing_effects(doc["cells"], rule) if e["team"] == team}
+    first = periods[0] if periods else None
+    head = ["feature", "model", "nodes/robot", "no sharing", *[f"period {p}" for p in periods]]
+    if first is not None:
+        head += [f"period {first} vs none", f"bytes/robot/s (period {first})"]
+    head += ["memory bytes/robot", "unfamiliar recall"]
+    L = [f"Team of {team}, rule {rule}: team place recall@1 (%), mean [95% interval] over the samples.", "",
+         "| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    for feature, model, budget in sorted({k[:3] for k in index}, key=lambda k: (str(k[0]), MODELS.index(k[1])
+                                                                               if k[1] in MODELS else 99, k[2])):
+        none = index.get((feature, model, budget, NONE))
+        cols = [feature, model, str(budget), _ci(none["place_recall"]) if none else "n/a"]
+        cols += [_ci(index[(feature, model, budget, p)]["place_recall"]) if (feature, model, budget, p) in index
+                 else "n/a" for p in periods]
+        at = index.get((feature, model, budget, first)) if first is not None else None
+        if first is not None:
+            d = effects.get((feature, model, budget, first))
+            cols.append("n/a" if d is None else say(d, more="helps", less="costs", same="no clear difference",
+                                                    few_words="no verdict (too few samples)") +
+                        f" ({difference_text(d)})")
+            cols.append(fmt(at["bytes_per_robot_per_s"]["mean"], 0) if at else "n/a")
+        base = at or none
+        cols += [fmt(base["memory_bytes"]["mean"], 0) if base else "n/a",
+                 _ci(base["unfamiliar_recall"]) if base else "n/a"]
+        L.append("| " + " | ".join(cols) + " |")
+    return L
+
+
 def render_report(doc: dict) -> str:
     """The study's report: every sentence that says which way a result goes is chosen by
     the numbers (a paired difference's interval; below MIN_SAMPLES samples, numbers only)."""
@@ -311,7 +440,7 @@ def render_report(doc: dict) -> str:
          f"member saw that are called unfamiliar, precision the share of queries called unfamiliar that are such. "
          f"Sharing 'none' is each robot's memory had it never shared, learned in the same run. Budgets are nodes "
          f"per robot; the team holds the budget times its robots.", "",
-         "## Cells", "",
+         "## Headline", "", *headline(doc), "", "## Cells", "",
          "| feature | model | budget | team | sharing | rule | n | place recall | teammates' areas | team recognition "
          "| expert rate | unfamiliar precision | unfamiliar recall | bytes/robot/s | memory bytes | us/input |",
          "|---" * 16 + "|"]
@@ -399,20 +528,38 @@ def open_pairs(training_dirs, query_dirs) -> list:
 STUDY_DATASETS = {"demo": ([(31, 32)], 200), "default": ([(41, 42), (43, 44)], 1000)}
 
 
-def recorded_pairs(out: Path, scale_name: str, progress: bool = True) -> list:
-    """The study's own datasets under ``out/datasets`` (recorded once; a resumed study reuses them)."""
+def study_areas(teams) -> int | None:
+    """The campus areas of the study's own datasets: the paper's five (None) while every team
+    leaves an area unseen, else one more than the largest team (the familiarity verdict is
+    measured on an area no member saw)."""
+    need = max(teams) + 1
+    return None if need <= 5 else need
+
+
+def recorded_pairs(out: Path, scale_name: str, progress: bool = True, teams=(3,), jobs: int | None = 1) -> list:
+    """The study's own datasets under ``out/datasets`` (recorded once; a resumed study reuses
+    them), with every robot of :func:`study_areas` areas recorded, on ``jobs`` processes
+    (:func:`sim.record`'s)."""
     seeds, frames = STUDY_DATASETS[scale_name]
+    areas = study_areas(teams)
+    prepare_out(Path(out), "memories")  # the directory is the study's before a dataset is recorded in it
     pairs = []
     for train_seed, query_seed in seeds:
         paths = []
         for seed in (train_seed, query_seed):
-            path = Path(out) / "datasets" / f"seed{seed}_{frames}"
+            name = f"seed{seed}_{frames}" + (f"_areas{areas}" if areas else "")
+            path = Path(out) / "datasets" / name
             if not (path / MANIFEST).is_file():
-                record(SimConfig(seed=seed, frames=frames), path, previews=False, progress=progress)
+                config = SimConfig(seed=seed, frames=frames)
+                if areas:
+                    config = SimConfig(seed=seed, frames=frames, areas=areas, robots=tuple(range(1, areas + 1)))
+                record(config, path, jobs=jobs, previews=False, progress=progress)
             paths.append(path)
         pairs.append((open_dataset(paths[0]), open_dataset(paths[1])))
     return pairs
 
 
-__all__ = ["CELL_COLUMNS", "DEMO", "MODELS", "MemoriesStudy", "SCALES", "STUDY_DATASETS", "recorded_pairs",
-           "StudyScale", "cell_measures", "cells", "draw_figures", "memory_text", "open_pairs", "pareto", "render_report", "run_study", "sharing_effects", "study_specs", "time_per_input"]
+__all__ = ["CELL_COLUMNS", "DEMO", "HEADLINE_TITLE", "MODELS", "MemoriesStudy", "REPRODUCE", "SCALES", "STUDY_DATASETS",
+           "StudyScale", "cell_measures", "cells", "draw_figures", "headline", "measure_context", "measure_group",
+           "measure_runs", "memory_text", "open_pairs", "pareto", "recorded_pairs", "render_report", "run_study",
+           "sharing_effects", "study_areas", "study_specs", "time_per_input", "with_headline"]
