@@ -6,7 +6,8 @@ from dataclasses import replace
 
 import team.experiments.runner as run_module
 import team.experiments.sweep as sweep
-from team.experiments.sweep import RunPool, bundles, execute, grid_specs, run_groups, run_specs
+from team.experiments.engine import LocalEngine
+from team.experiments.sweep import bundles, execute, grid_specs, run_groups, run_specs
 
 
 def _files(run_dir):
@@ -85,10 +86,10 @@ def test_one_pool_runs_two_datasets_longest_first_with_the_same_results(small_da
     a = grid_specs((2,), (5, 25), 1, 200, prefix="a")
     b = grid_specs((3,), (5,), 1, 200, prefix="b")
     cpu = {}
-    with RunPool(2) as pool:
-        together = run_groups(tmp_path / "out", [(small_dataset, a), (second, b)], jobs=2, progress=False,
-                              pool=pool, cpu=cpu)
-        again = run_specs(second, tmp_path / "out2", b, jobs=2, progress=False, pool=pool)  # the pool stays open
+    with LocalEngine(2) as engine:
+        together = run_groups(tmp_path / "out", [(small_dataset, a), (second, b)], progress=False, engine=engine,
+                              cpu=cpu)
+        again = run_specs(second, tmp_path / "out2", b, progress=False, engine=engine)  # the pool stays open
     assert set(cpu) == {s.name for s in a + b} and all(v > 0 for v in cpu.values())
     alone = run_specs(small_dataset, tmp_path / "alone", a, jobs=1, progress=False)
     for s in a:

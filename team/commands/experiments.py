@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 from common.errors import InputError
@@ -45,11 +44,10 @@ def cmd_sweep(args) -> int:
         spec.config().validate()  # every event names a robot of every team, within the run
     check_dataset_fits(ds, rounds, args.loop, args.teams)
     with engine_of(args) as engine:
-        if engine is not None:
-            engine.start()  # an unreachable scheduler fails before --out is touched
+        engine.start()  # an unreachable scheduler fails before --out is touched
         out = prepare_out(Path(args.out), "sweep")
         start = time.perf_counter()
-        results = run_specs(ds, out, specs, jobs=args.jobs, progress=not args.quiet, desc="sweep", engine=engine)
+        results = run_specs(ds, out, specs, progress=not args.quiet, desc="sweep", engine=engine)
     robots_csv, teams_csv = write_tables(out, results, specs)
     print(f"{len(specs)} runs ({sum(len(s.team) for s in specs)} memories) in {time.perf_counter() - start:.1f} s: "
           f"{robots_csv}, {teams_csv}")
@@ -59,23 +57,17 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-@contextmanager
 def engine_of(args):
-    """The engine of --engine/--scheduler, closed on leaving: None (local processes) or a
-    DaskEngine, connected by its first use (or ``start()``)."""
-    engine = make_engine(args.engine, args.scheduler, jobs=args.jobs)
-    try:
-        yield engine
-    finally:
-        if engine is not None:
-            engine.close()
+    """The engine of --engine/--scheduler (a context manager that closes it on leaving): a
+    LocalEngine of --jobs processes or a DaskEngine, connected by its first use (or ``start()``)."""
+    return make_engine(args.engine, args.scheduler, jobs=args.jobs)
 
 
 def cmd_reproduce(args) -> int:
     start = time.perf_counter()
     with engine_of(args) as engine:
-        out = reproduce(Path(args.out), Scale(seeds=args.seeds, datasets=args.datasets), jobs=args.jobs,
-                        progress=not args.quiet, engine=engine)
+        out = reproduce(Path(args.out), Scale(seeds=args.seeds, datasets=args.datasets), progress=not args.quiet,
+                        engine=engine)
     timings = json.loads((out / "timings.json").read_text())
     print(f"reproduced in {time.perf_counter() - start:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in timings.items())})")
     print(f"report: {out / 'report.md'}; Figure 5: {out / 'figure5.png'}; fits: {out / 'fits.json'}")
@@ -88,7 +80,7 @@ def cmd_strategies(args) -> int:
                          teams=tuple(args.teams), periods=tuple(args.periods), seeds=args.seeds,
                          datasets=args.datasets)
     with engine_of(args) as engine:
-        out = compare_strategies(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet, engine=engine)
+        out = compare_strategies(Path(args.out), scale, progress=not args.quiet, engine=engine)
     print(f"strategies compared in {time.perf_counter() - start:.0f} s: {out / 'strategies_report.md'}, "
           f"{out / 'strategies.png'}, {out / 'strategies_cells.csv'}")
     return 0
@@ -96,7 +88,8 @@ def cmd_strategies(args) -> int:
 
 def cmd_demo(args) -> int:
     start = time.perf_counter()
-    out = reproduce(Path(args.out), DEMO_SCALE, jobs=args.jobs, progress=not args.quiet, name="demo")
+    with make_engine("local", jobs=args.jobs) as engine:
+        out = reproduce(Path(args.out), DEMO_SCALE, progress=not args.quiet, name="demo", engine=engine)
     print(f"demo finished in {time.perf_counter() - start:.0f} s. Look at:")
     print(f"  {out / 'report.md'}              our numbers beside the paper's")
     print(f"  {out / 'figure5.png'}            share % against sharing period (paper's Figure 5)")
@@ -113,13 +106,12 @@ def cmd_memories(args) -> int:
         raise InputError("give --dataset and --queries together (a training dataset of robots 1-5 and a held-out one "
                          "of another seed), or neither (the study records its own)")
     with engine_of(args) as engine:
-        if engine is not None:
-            engine.start()
+        engine.start()
         if args.dataset is not None:
             pairs = open_pairs([args.dataset], [args.queries])
         else:
             pairs = recorded_pairs(Path(args.out), args.scale, progress=not args.quiet)
-        out = run_study(Path(args.out), scale, pairs, jobs=args.jobs, progress=not args.quiet, engine=engine)
+        out = run_study(Path(args.out), scale, pairs, progress=not args.quiet, engine=engine)
     print(f"memories study ({args.scale} scale) in {time.perf_counter() - start:.0f} s: {out / 'report.md'}, "
           f"{out / 'cells.csv'}, {out / 'recall_vs_bytes.png'}, {out / 'recall_vs_memory.png'}, "
           f"{out / 'sharing_effect.png'}")

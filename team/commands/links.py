@@ -11,6 +11,7 @@ from pathlib import Path
 from common.numbers import to_float
 from sim.dataset import open_dataset
 from team.commands.options import add_quiet, int_list, positive
+from team.experiments.engine import make_engine
 from team.experiments.links_study import LinksScale, links_study
 from team.links import CommsError
 
@@ -39,8 +40,9 @@ def cmd_links(args) -> int:
     queries = open_dataset(args.queries) if args.queries else None
     if dataset is not None and args.frames is None:
         scale = dataclasses.replace(scale, frames=dataset.frames)
-    out = links_study(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet, dataset=dataset,
-                      queries=queries)
+    with make_engine("local", jobs=args.jobs) as engine:
+        out = links_study(Path(args.out), scale, progress=not args.quiet, dataset=dataset, queries=queries,
+                          engine=engine)
     timings = json.loads((out / "timings.json").read_text())
     print(f"links studied in {time.perf_counter() - start:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in timings.items())}): "
           f"{out / 'links_report.md'}, {out / 'links.png'}, {out / 'links_cells.csv'}")

@@ -8,7 +8,7 @@
 - ``queries``, ``baselines``: held-out queries and what they measure; the no-sharing and
   central baselines;
 - ``sweep``: run specs, the resumable parallel runner, the CSV tables; ``engine``: where the
-  runs go (the local pool, or a dask.distributed cluster);
+  runs go (``LocalEngine``, this machine's pool, or ``DaskEngine``, a dask.distributed cluster);
 - ``reproduce``: the paper's section 4 (and the demo at a small scale); ``compare``: the
   strategies study; ``links_study``: the links study;
 - ``answer``: a finished run's memories read back and asked about images or a dataset
@@ -36,7 +36,7 @@ _EXPORTS = {
     "CentralMemory": "baselines", "NoSharing": "baselines",
     "RunSpec": "sweep", "SweepError": "sweep", "grid_specs": "sweep", "run_specs": "sweep",
     "write_tables": "sweep",
-    "EngineError": "engine", "make_engine": "engine",
+    "DaskEngine": "engine", "EngineError": "engine", "LocalEngine": "engine", "make_engine": "engine",
     "Scale": "reproduce",
     "CompareScale": "compare", "compare_strategies": "compare",
     "LinksScale": "links_study",

@@ -31,6 +31,7 @@ from team.experiments.report import jsonable
 from team.experiments.wording import LEVEL, and_list, fmt
 from team.experiments.reproduce import PAPER_PERIODS, PAPER_TEAMS, ensure_training_datasets, training_dirs
 from team.experiments.stats import bounded_mean_ci
+from team.experiments.engine import engine_or_local
 from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
 from team.experiments.worth import run_measures
 from team.strategies import STRATEGIES
@@ -315,22 +316,26 @@ CELL_COLUMNS = ["strategy", "team_size", "period", "samples"] + [f"{k}_{x}" for 
 
 
 def compare_strategies(out: Path, scale: CompareScale, jobs: int = 2, progress: bool = True, engine=None) -> Path:
-    """``engine``: None for local processes, or a :class:`team.experiments.engine.DaskEngine`."""
+    """``engine``: where the runs go (:mod:`team.experiments.engine`; None: a
+    ``LocalEngine`` of ``jobs`` processes), started here before any work and closed once
+    the runs are done (an engine starts again on its next use)."""
     scale.validate()
     out = prepare_out(Path(out), "strategies")
-    if engine is not None:
+    with engine_or_local(engine, jobs) as engine:
         engine.start()
-    runs = plan(scale, out)
-    training, _, seconds = ensure_training_datasets(out, scale.datasets, scale.dataset_seed, scale.frames, progress)
-    timings = {"datasets": seconds}
-    results = {}
-    for stage in ("grid", "deaths"):
-        start = time.perf_counter()
-        for k, ds in training.items():
-            specs = [s for s in runs[stage] if s.tags["dataset"] == k]
-            results.update(run_specs(ds, out, specs, jobs=jobs, progress=progress, engine=engine,
-                                     desc=f"{stage} (dataset {k + 1} of {len(training)})"))
-        timings[stage] = time.perf_counter() - start
+        runs = plan(scale, out)
+        training, _, seconds = ensure_training_datasets(out, scale.datasets, scale.dataset_seed, scale.frames,
+                                                        progress)
+        timings = {"datasets": seconds}
+        results = {}
+        for stage in ("grid", "deaths"):
+            start = time.perf_counter()
+            for k, ds in training.items():
+                specs = [s for s in runs[stage] if s.tags["dataset"] == k]
+                results.update(run_specs(ds, out, specs, progress=progress, engine=engine,
+                                         desc=f"{stage} (dataset {k + 1} of {len(training)})"))
+            timings[stage] = time.perf_counter() - start
+        engine.close()  # the runs are done: the workers go before the figures (the engine starts again if used)
     nb = compare_numbers(results, runs, scale)
     plot_compare(nb, out / "strategies.png")
     rows = [{"strategy": c["strategy"], "team_size": c["team_size"], "period": c["period"], "samples": c["samples"],

@@ -1,6 +1,17 @@
-"""Where a sweep's runs execute: this machine's process pool (``local``), or a
-dask.distributed cluster (``dask``).
+"""Where a sweep's runs execute: this machine's process pool (``local``, a
+:class:`LocalEngine`), or a dask.distributed cluster (``dask``, a :class:`DaskEngine`).
 
+Both are engines of one interface: ``start()`` (connect, or nothing to do), ``close()``
+(stop the workers; a closed engine starts again on its next use), a context manager that
+closes on leaving, and ``run(out, work, results, bar, cpu)``, which the sweep's
+:func:`team.experiments.sweep.run_groups` calls with the runs left to do; ``pool`` is the
+engine's local :class:`team.experiments.sweep.RunPool` that other work (recording the
+datasets of ``reproduce``) may use, or None.
+
+- ``--engine local`` (the default): ``--jobs`` worker processes, started when the first run
+  is submitted and kept until the engine closes, the costliest runs first, runs that share
+  work bundled (:func:`team.experiments.sweep.bundles`); with ``--jobs 1``, every run in
+  this process.
 - ``--engine dask`` without ``--scheduler`` starts a ``LocalCluster`` (``--jobs`` worker
   processes on 127.0.0.1, one thread each, no dashboard); with ``--scheduler
   tcp://HOST:PORT`` it connects to a running scheduler (one started by hand, by
@@ -31,6 +42,7 @@ dask.distributed cluster (``dask``).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import os
 import shutil
@@ -44,7 +56,8 @@ from pathlib import Path
 from common.errors import InputError
 from common.files import StagedDirectory, write_bytes
 from sim.dataset import MANIFEST, DatasetError, open_dataset
-from team.experiments.sweep import cached_dataset, execute
+from team.experiments.sweep import (RunPool, bundles, cached_dataset, collect_results, execute, execute_bundle,
+                                    run_cost)
 
 ENGINES = ("local", "dask")
 WORKER_WAIT = 300.0  # seconds a scheduler may take to get its first worker
@@ -64,16 +77,68 @@ class DatasetNotShared(Exception):
 
 
 def make_engine(name: str = "local", scheduler: str | None = None, jobs: int = 2, ship: str = "auto"):
-    """The engine of ``--engine NAME [--scheduler ADDRESS]``: None for the local process
-    pool, else a :class:`DaskEngine` (not yet connected). Bad options raise EngineError."""
+    """The engine of ``--engine NAME [--scheduler ADDRESS]``: a :class:`LocalEngine` of
+    ``jobs`` processes, or a :class:`DaskEngine` (not yet connected). Bad options raise EngineError."""
     if name not in ENGINES:
         raise EngineError(f"unknown --engine {name!r}: give --engine local (this machine's processes) or "
                           f"--engine dask")
     if scheduler is not None and name != "dask":
         raise EngineError(f"--scheduler {scheduler} is for the dask engine: add --engine dask, or drop --scheduler")
     if name == "local":
-        return None
+        return LocalEngine(jobs)
     return DaskEngine(scheduler, jobs, ship=ship)
+
+
+@contextlib.contextmanager
+def engine_or_local(engine, jobs: int = 2):
+    """``engine``, or for None a :class:`LocalEngine` of ``jobs`` processes, closed on
+    leaving (a given engine is its owner's to close)."""
+    if engine is not None:
+        yield engine
+        return
+    with LocalEngine(jobs) as own:
+        yield own
+
+
+class LocalEngine:
+    """Runs a sweep's specs on this machine: ``jobs`` worker processes (a
+    :class:`team.experiments.sweep.RunPool`, started on the first run and kept open across
+    sweeps until :meth:`close`), or in this process when ``jobs`` is 1."""
+
+    def __init__(self, jobs: int = 2):
+        self.jobs = jobs
+        self.pool = RunPool(jobs) if jobs > 1 else None
+
+    def start(self) -> "LocalEngine":
+        """Nothing to connect: the workers start with the first run."""
+        return self
+
+    def close(self) -> None:
+        """Stop the workers (they start again on the next run)."""
+        if self.pool is not None:
+            self.pool.__exit__(None, None, None)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def run(self, out: Path, work, results: dict, bar, cpu: dict | None = None) -> None:
+        """Run ``work`` ([(dataset, specs)]): every run of every dataset to the pool at once,
+        the costliest first, so that no dataset waits for another's last run; each result
+        goes into ``results`` (its CPU seconds into ``cpu``) as it arrives."""
+        if self.pool is None:
+            for ds, todo in work:
+                for mode, bundle in bundles(todo):
+                    done = execute_bundle(str(ds.path), bundle, [str(out / "runs" / s.name) for s in bundle],
+                                          mode=mode)
+                    collect_results(bundle, done, results, cpu, bar)
+        elif any(todo for _, todo in work):
+            tasks = [(ds, mode, b) for ds, todo in work for mode, b in bundles(todo)]
+            tasks.sort(key=lambda t: run_cost(t[2][0]) if t[1] == "prefix" else sum(run_cost(s) for s in t[2]))
+            self.pool.run(out, tasks, results, bar, cpu)
 
 
 class DaskEngine:
@@ -81,6 +146,8 @@ class DaskEngine:
 
     ``ship`` is ``"auto"`` (by path when the workers see it, else scattered) or
     ``"scatter"`` (always scattered)."""
+
+    pool = None  # no local worker processes for other work
 
     def __init__(self, scheduler: str | None = None, jobs: int = 2, ship: str = "auto"):
         if ship not in ("auto", "scatter"):
@@ -164,9 +231,16 @@ class DaskEngine:
 
     # -------------------------------------------------------------- runs
 
-    def run(self, ds, out: Path, todo, results: dict, bar) -> None:
-        """Run ``todo`` (specs) on the cluster; each result goes into ``results`` and its
-        directory under ``out/runs`` as it arrives."""
+    def run(self, out: Path, work, results: dict, bar, cpu: dict | None = None) -> None:
+        """Run ``work`` ([(dataset, specs)]) on the cluster, one dataset after another, the
+        costliest runs first; each result goes into ``results`` and its directory under
+        ``out/runs`` as it arrives (``cpu`` stays empty: a worker's CPU is not counted)."""
+        for ds, todo in work:
+            if todo:
+                todo.sort(key=run_cost)
+                self._run_dataset(ds, out, todo, results, bar)
+
+    def _run_dataset(self, ds, out: Path, todo, results: dict, bar) -> None:
         from distributed import wait
 
         self.start()

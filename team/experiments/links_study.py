@@ -33,6 +33,7 @@ from team.experiments.queries import QUERY_STRIDE, QuerySet
 from team.experiments.report import jsonable
 from team.experiments.wording import LEVEL, fmt, signed
 from team.experiments.reproduce import ensure_training_datasets
+from team.experiments.engine import engine_or_local
 from team.experiments.sweep import RunSpec, SweepError, prepare_out, run_specs, team_of
 from team.experiments.worth import run_measures
 from team.links import CommsError, parse_comms
@@ -339,10 +340,12 @@ CELL_COLUMNS = ["axis", "value", "team_size", "relay", "samples"] + [f"{k}_{x}" 
 
 
 def links_study(out: Path, scale: LinksScale, jobs: int = 2, progress: bool = True, dataset=None,
-                queries=None) -> Path:
+                queries=None, engine=None) -> Path:
     """Record (or reuse) ``scale.datasets`` training datasets and their query datasets in
     ``out`` (or use the given ``dataset`` and its held-out ``queries``, both opened
-    datasets), run every spec (resumably), write the CSV, figure, summary and report."""
+    datasets), run every spec (resumably) on ``engine`` (:mod:`team.experiments.engine`;
+    None: a ``LocalEngine`` of ``jobs`` processes; closed once the runs are done), write the
+    CSV, figure, summary and report."""
     scale.validate()
     if (dataset is None) != (queries is None):
         raise SweepError("--dataset and --queries go together: a study needs held-out queries for its dataset")
@@ -360,9 +363,11 @@ def links_study(out: Path, scale: LinksScale, jobs: int = 2, progress: bool = Tr
     specs = plan(scale, query_dirs)
     start = time.perf_counter()
     results = {}
-    for k, ds in training.items():
-        results.update(run_specs(ds, out, [s for s in specs if s.tags["dataset"] == k], jobs=jobs,
-                                 progress=progress, desc=f"links (dataset {k + 1} of {len(training)})"))
+    with engine_or_local(engine, jobs) as engine:
+        for k, ds in training.items():
+            results.update(run_specs(ds, out, [s for s in specs if s.tags["dataset"] == k], engine=engine,
+                                     progress=progress, desc=f"links (dataset {k + 1} of {len(training)})"))
+        engine.close()  # the runs are done: the workers go before the figures (the engine starts again if used)
     timings["runs"] = time.perf_counter() - start
     nb = study_numbers(results, specs, scale)
     nb["datasets"] = len(training)

@@ -41,6 +41,7 @@ from team.answers import DEFAULT_PERCENTILE, familiar, own_threshold
 from team.experiments.answer import load_run
 from team.experiments.baselines import Asker
 from team.experiments.queries import NodePlaces, QuerySet, memory_measures, own_inputs, unseen_queries
+from team.experiments.engine import engine_or_local
 from team.experiments.sweep import RunSpec, prepare_out, run_groups, team_of
 from team.experiments.wording import MIN_SAMPLES, difference, difference_text, fmt, say, share_interval
 from team.sources import DatasetSource
@@ -202,13 +203,17 @@ def cells(samples: dict, rng) -> list:
 
 
 def run_study(out: Path, scale: StudyScale, datasets, jobs: int = 2, progress: bool = True, engine=None) -> Path:
-    """Run (or resume) the study over ``datasets`` [(training, queries)] and write its outputs."""
+    """Run (or resume) the study over ``datasets`` [(training, queries)] on ``engine``
+    (:mod:`team.experiments.engine`; None: a ``LocalEngine`` of ``jobs`` processes; closed
+    once the runs are done) and write its outputs."""
     out = prepare_out(Path(out), "memories")
     groups = []
     for k, (training, qds) in enumerate(datasets):
         rounds = scale.rounds or training.frames
         groups.append((training, study_specs(scale, k, str(qds.path), rounds)))
-    results = run_groups(out, groups, jobs=jobs, progress=progress, desc="memories", engine=engine)
+    with engine_or_local(engine, jobs) as engine:
+        results = run_groups(out, groups, progress=progress, desc="memories", engine=engine)
+        engine.close()  # the runs are done: the workers go before the figures (the engine starts again if used)
     samples, timing = {}, {}
     for k, (training, specs) in enumerate(groups):
         qds = datasets[k][1]

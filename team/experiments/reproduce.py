@@ -27,7 +27,8 @@ from sim.config import ConfigError, SimConfig
 from sim.simulation import lap_speeds
 from sim.dataset import DatasetError, open_dataset, record
 from team.experiments.report import write_report
-from team.experiments.sweep import RunPool, RunSpec, SweepError, grid_specs, prepare_out, run_groups, team_of, write_tables
+from team.experiments.engine import engine_or_local
+from team.experiments.sweep import RunSpec, SweepError, grid_specs, prepare_out, run_groups, team_of, write_tables
 from team.experiments.worth import render_worth, worth_numbers
 
 PAPER_TEAMS = (2, 3, 4, 5)
@@ -226,35 +227,35 @@ def plan(scale: Scale, out: Path = Path(".")) -> dict:
 
 def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, name: str = "reproduce",
               engine=None) -> Path:
-    """``engine``: None for local processes, or a :class:`team.experiments.engine.DaskEngine`
-    (connected here, before any work, so that an unreachable scheduler fails at once)."""
+    """``engine``: where the runs go (:mod:`team.experiments.engine`; None: a
+    ``LocalEngine`` of ``jobs`` processes), started here before any work, so that an
+    unreachable scheduler fails at once, and closed once the runs are done (an engine
+    starts again on its next use)."""
     scale.validate()
     plan(scale)  # every argument is checked before any work
     out = prepare_out(Path(out), name)
-    if engine is not None:
+    with engine_or_local(engine, jobs) as engine:
         engine.start()
-    runs = plan(scale, out)
-    timings = {"dataset": 0.0, "more training datasets": 0.0, "query datasets": 0.0, "one-pass datasets": 0.0}
-    recordings = []  # (timing key, directory, config)
-    for d in dataset_dirs(scale):
-        k = d["index"]
-        recordings.append(("dataset" if k == 0 else "more training datasets", out / d["train"],
-                           SimConfig(seed=d["seed"], frames=scale.frames)))
-        recordings.append(("query datasets", out / d["queries"], SimConfig(seed=d["query_seed"],
-                                                                            frames=scale.query_frames)))
-        if scale.one_pass:
-            recordings.append(("one-pass datasets", out / d["one_pass"],
-                               SimConfig(seed=d["seed"], frames=scale.frames, laps=1.0)))
-    # One pool of workers for everything: the missing datasets are recorded first, each by
-    # one worker (two recordings at once cost less than one on two processes, which both run
-    # the physics), then every stage's runs go to the same workers at once, the costliest
-    # first (the workers start and read each dataset once, and no stage waits for another's
-    # last run). Each stage is timed by the CPU seconds of its runs or recordings, the whole
-    # by the wall clock.
-    with RunPool(jobs) as pool:
+        runs = plan(scale, out)
+        timings = {"dataset": 0.0, "more training datasets": 0.0, "query datasets": 0.0, "one-pass datasets": 0.0}
+        recordings = []  # (timing key, directory, config)
+        for d in dataset_dirs(scale):
+            k = d["index"]
+            recordings.append(("dataset" if k == 0 else "more training datasets", out / d["train"],
+                               SimConfig(seed=d["seed"], frames=scale.frames)))
+            recordings.append(("query datasets", out / d["queries"], SimConfig(seed=d["query_seed"],
+                                                                                frames=scale.query_frames)))
+            if scale.one_pass:
+                recordings.append(("one-pass datasets", out / d["one_pass"],
+                                   SimConfig(seed=d["seed"], frames=scale.frames, laps=1.0)))
+        # One pool of workers for everything (a local engine's): the missing datasets are
+        # recorded first, each by one worker (two recordings at once cost less than one on two
+        # processes, which both run the physics), then every stage's runs go to the same workers at once, the costliest
+        # first (the workers start and read each dataset once, and no stage waits for another's
+        # last run). Each stage is timed by the CPU seconds of its runs or recordings, the whole
+        # by the wall clock.
         start = time.perf_counter()
-        for key, seconds in record_datasets(recordings, pool if engine is None and jobs > 1 else None,
-                                            progress=progress):
+        for key, seconds in record_datasets(recordings, engine.pool, progress=progress):
             timings[key] += seconds
         timings["datasets (wall)"] = time.perf_counter() - start
         training = {d["index"]: open_dataset(out / d["train"]) for d in dataset_dirs(scale)}
@@ -273,8 +274,8 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
                     groups.setdefault(str(dset.path), (dset, []))[1].extend(mine)
         cpu = {}
         start = time.perf_counter()
-        results = run_groups(out, list(groups.values()), jobs=jobs, progress=progress, desc="runs", engine=engine,
-                             pool=pool, cpu=cpu)
+        results = run_groups(out, list(groups.values()), progress=progress, desc="runs", engine=engine, cpu=cpu)
+        engine.close()  # the runs are done: the engine's workers go before the figures and report (it starts again if used)
     for stage, specs, _ in stages:
         if specs:
             timings[stage] = sum(cpu.get(s.name, 0.0) for s in specs)  # CPU seconds of the stage's runs

@@ -1,8 +1,9 @@
 """Many team runs on one recorded dataset: run specs, the resumable parallel runner, tables.
 
 - A :class:`RunSpec` is one run of an experiment; its directory is ``runs/<name>``.
-- :func:`run_specs` runs every spec that is not already complete, on a pool of
-  worker processes (or, given an engine, on a dask cluster: :mod:`team.experiments.engine`).
+- :func:`run_specs` runs every spec that is not already complete, on an engine
+  (:mod:`team.experiments.engine`): this machine's worker processes (a :class:`RunPool`)
+  by default, or a dask cluster.
   A run counts as complete only when its ``result.json`` and memory
   files load and its recorded spec matches the new one in every setting that changes
   its result (the dataset's identity, by its manifest's checksum rather than its path,
@@ -326,7 +327,7 @@ def bundles(todo) -> list:
             prefix.setdefault(key, []).append(spec)
         else:
             out.append(("lone", [spec]))
-    out += [("lone", sorted(g, key=_cost)) for g in lone.values()]
+    out += [("lone", sorted(g, key=run_cost)) for g in lone.values()]
     for group in prefix.values():
         group = sorted(group, key=lambda s: -s.rounds)
         longest = group[0]
@@ -334,7 +335,7 @@ def bundles(todo) -> list:
                              and s.rounds % s.options().trace_every == 0]
         out.append(("prefix", chain))
         out += [("lone", [s]) for s in group[1:] if s not in chain]
-    return sorted(out, key=lambda t: _cost(t[1][0]) if t[0] == "prefix" else sum(_cost(s) for s in t[1]))
+    return sorted(out, key=lambda t: run_cost(t[1][0]) if t[0] == "prefix" else sum(run_cost(s) for s in t[1]))
 
 
 # ------------------------------------------------------------------ the runner
@@ -367,22 +368,24 @@ def _remove_stale_partials(runs: Path) -> None:
 
 
 def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: str = "runs",
-              engine=None, pool: "RunPool | None" = None, cpu: dict | None = None) -> dict:
+              engine=None, cpu: dict | None = None) -> dict:
     """Run every spec not already complete under ``out/runs``; results by spec name.
 
-    ``engine`` None runs them on ``jobs`` local processes (``pool``, a :class:`RunPool`
-    kept open across calls, or one made for this call); a
-    :class:`team.experiments.engine.DaskEngine` sends them to its dask cluster. ``cpu``, if
-    given, receives the CPU seconds of each run done here (local processes only)."""
-    return run_groups(out, [(ds, specs)], jobs=jobs, progress=progress, desc=desc, engine=engine, pool=pool,
-                      cpu=cpu)
+    ``engine`` runs them (:mod:`team.experiments.engine`): a ``LocalEngine`` (this
+    machine's processes, kept open across calls while it is), a ``DaskEngine`` (its dask
+    cluster); None, the default, is a ``LocalEngine`` of ``jobs`` processes made for this
+    call. ``cpu``, if given, receives the CPU seconds of each run done here (local engine
+    only)."""
+    return run_groups(out, [(ds, specs)], jobs=jobs, progress=progress, desc=desc, engine=engine, cpu=cpu)
 
 
 def run_groups(out: Path, groups, jobs: int = 2, progress: bool = True, desc: str = "runs", engine=None,
-               pool: "RunPool | None" = None, cpu: dict | None = None) -> dict:
+               cpu: dict | None = None) -> dict:
     """:func:`run_specs` for several datasets at once: ``groups`` is [(dataset, specs)].
     On local processes every run of every group goes to one pool, the costliest first, so
     that no group waits for another's last run."""
+    from team.experiments.engine import engine_or_local  # the engines build on this module
+
     out = Path(out)
     names = [s.name for _, specs in groups for s in specs]
     if len(set(names)) != len(names):
@@ -407,31 +410,15 @@ def run_groups(out: Path, groups, jobs: int = 2, progress: bool = True, desc: st
     bar = tqdm(total=len(names), initial=len(results), desc=desc, unit="run", disable=not progress,
                dynamic_ncols=True, leave=False)
     try:
-        if engine is not None:
-            for ds, todo in work:
-                if todo:
-                    todo.sort(key=_cost)
-                    engine.run(ds, out, todo, results, bar)
-        elif jobs <= 1:
-            for ds, todo in work:
-                for mode, bundle in bundles(todo):
-                    done = execute_bundle(str(ds.path), bundle, [str(out / "runs" / s.name) for s in bundle],
-                                          mode=mode)
-                    _collect(bundle, done, results, cpu, bar)
-        elif any(todo for _, todo in work):
-            tasks = [(ds, mode, b) for ds, todo in work for mode, b in bundles(todo)]
-            tasks.sort(key=lambda t: _cost(t[2][0]) if t[1] == "prefix" else sum(_cost(s) for s in t[2]))
-            if pool is not None:
-                pool.run(out, tasks, results, bar, cpu)
-            else:
-                with RunPool(jobs) as own:
-                    own.run(out, tasks, results, bar, cpu)
+        with engine_or_local(engine, jobs) as runner:
+            runner.run(out, work, results, bar, cpu)
     finally:
         bar.close()
     return results
 
 
-def _collect(bundle, done, results: dict, cpu: dict | None, bar) -> None:
+def collect_results(bundle, done, results: dict, cpu: dict | None, bar) -> None:
+    """A bundle's results (:func:`execute_bundle`) into ``results`` (and ``cpu``), and the bar on."""
     for spec, (result, seconds) in zip(bundle, done):
         # As result.json holds it (keys sorted): a run just done and one read back when a
         # sweep resumes give the same tables and report, to the last bit (sums over a
@@ -442,15 +429,15 @@ def _collect(bundle, done, results: dict, cpu: dict | None, bar) -> None:
     bar.update(len(bundle))
 
 
-def _cost(spec: RunSpec) -> float:
+def run_cost(spec: RunSpec) -> float:
     """Sort key: longest runs first, so the last worker is not left with a long tail."""
     return -spec.rounds * len(spec.team) * (1 + (len(spec.team) - 1) / spec.period)
 
 
 class RunPool:
-    """The local worker processes of a sweep, kept open across :func:`run_specs` calls
-    (``reproduce`` runs every stage on one pool: the workers start, import and read each
-    dataset once). Started on first use; closed on leaving the ``with`` block. A failure
+    """The local worker processes of a sweep (a ``LocalEngine``'s), kept open across
+    :func:`run_specs` calls (``reproduce`` runs every stage on one pool: the workers start,
+    import and read each dataset once). Started on first use; closed on leaving the ``with`` block. A failure
     or Ctrl-C while it runs stops every worker at once and closes the pool."""
 
     def __init__(self, jobs: int):
@@ -480,7 +467,7 @@ class RunPool:
         """Run ``tasks`` ([(dataset, mode, bundle of specs)], in this order) on the pool."""
         calls = [(execute_bundle, (str(ds.path), bundle, [str(out / "runs" / s.name) for s in bundle], None, mode),
                   bundle) for ds, mode, bundle in tasks]
-        self.call(calls, lambda bundle, done: _collect(bundle, done, results, cpu, bar))
+        self.call(calls, lambda bundle, done: collect_results(bundle, done, results, cpu, bar))
 
     def call(self, calls, on_done) -> None:
         """Call each ``(function, args, key)`` of ``calls`` on the pool (submitted in this
