@@ -13,6 +13,13 @@ _INT = re.compile(r"[+-]?[0-9]+")
 _FLOAT = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|[+-]?(inf|infinity|nan)", re.IGNORECASE)
 
 
+def number_text(value) -> str:
+    """A number as a spec writes it, and :func:`to_float` reads it back: a whole one without
+    a fraction (``30``), any other in Python's shortest repr (``0.1``)."""
+    value = float(value)
+    return str(int(value)) if value.is_integer() and abs(value) < 1e15 else repr(value)
+
+
 def to_int(text) -> int:
     """``int(text)`` for ASCII digits only (an optional sign, spaces around); ValueError otherwise."""
     text = str(text).strip()

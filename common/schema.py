@@ -1,4 +1,5 @@
-"""Strict reading of JSON documents (a dataset's manifest, its config) into typed values.
+"""Strict reading of JSON documents (a dataset's manifest, its config, a run's team
+config) into typed values, and the writing of config dataclasses back to JSON.
 
 Every check raises :class:`common.errors.SchemaError` with one line naming the dotted
 key (``config.camera.width``) and what it must be. :func:`dataclass_from_dict` reads a
@@ -8,7 +9,12 @@ of its declared type (``int``, ``float``, ``bool``, ``str``, ``tuple[int, ...]``
 metadata (``field(default=None, metadata=OPTIONAL)``, of type ``X | None``) may be absent,
 and then takes its default: a ``to_dict()`` leaves it out while it is unset, so documents
 written before the field existed read unchanged; when present it must be an ``X`` (never
-``null``).
+``null``). :func:`dataclass_to_dict` is its writer: the fields as plain JSON types, an
+``OPTIONAL`` field left out while it is unset.
+
+A setting that a ``to_dict()`` writes only when it is not its default (so that a document
+written before the setting existed stays the same) is read by :func:`non_default`: absent,
+the default; present, it must be another value.
 """
 
 from __future__ import annotations
@@ -43,6 +49,24 @@ def is_int(value) -> bool:
 
 def is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def require_bool(value, where: str) -> bool:
+    if not isinstance(value, bool):
+        raise SchemaError(f"{where} must be true or false, got {describe(value)}")
+    return value
+
+
+def non_default(d: dict, key: str, default, where: str, what: str, valid=None):
+    """``d[key]`` of a setting written only when it is not ``default``: the default when
+    absent; present, it must be ``what`` (``valid(value)`` true) and not the default."""
+    if key not in d:
+        return default
+    value = d[key]
+    if (valid is not None and not valid(value)) or value == default:
+        raise SchemaError(f"{_key(where, key)} must be {what} (absent: {default if default != '' else 'none'}), "
+                          f"got {describe(value)}")
+    return value
 
 
 def require_object(value, where: str) -> dict:
@@ -105,9 +129,7 @@ def _read(tp, value, where: str):
             raise TypeError(f"{where}: no reader for fields of type {tp!r}")  # a programming error
         return _read(args[0], value, where)
     if tp is bool:
-        if not isinstance(value, bool):
-            raise SchemaError(f"{where} must be true or false, got {describe(value)}")
-        return value
+        return require_bool(value, where)
     if tp is int:
         return require_int(value, where)
     if tp is float:
@@ -133,3 +155,26 @@ def dataclass_from_dict(cls, d, where: str):
     require_keys(d, where, required, optional)
     hints = typing.get_type_hints(cls)
     return cls(**{f.name: _read(hints[f.name], d[f.name], _key(where, f.name)) for f in fields if f.name in d})
+
+
+def _plain(value):
+    if dataclasses.is_dataclass(value):
+        return dataclass_to_dict(value)
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def dataclass_to_dict(obj) -> dict:
+    """A config dataclass as the JSON object :func:`dataclass_from_dict` reads: every field
+    in field order, tuples as lists, nested dataclasses as objects (written the same way);
+    an ``OPTIONAL`` field only when it is set."""
+    out = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if f.metadata.get("optional") and value is None:
+            continue
+        out[f.name] = _plain(value)
+    return out

@@ -19,7 +19,7 @@ from common.errors import InputError
 from common.frames import FRAME_SHAPE
 from common.numbers import to_int
 from sim.areas import DEFAULT_AREAS, MAX_AREAS, ROBOT_IDS, area_count, area_specs, robots_text
-from sim.schema import OPTIONAL, dataclass_from_dict, is_int, is_number
+from common.schema import OPTIONAL, dataclass_from_dict, dataclass_to_dict, is_int, is_number
 
 # Robot id -> the name of the area it patrols on the five-area campus, derived from sim.areas;
 # ALL_ROBOT_AREAS: every robot of a campus of up to MAX_AREAS (a robot's area depends on its
@@ -206,15 +206,9 @@ class SimConfig:
         return self.frames / self.fps
 
     def to_dict(self) -> dict:
-        """The JSON of a manifest's ``config``; ``laps`` only when it is set."""
-        d = dataclasses.asdict(self)
-        d["robots"] = list(self.robots)
-        d["patrol"]["pause_range"] = list(self.patrol.pause_range)
-        if self.areas is None:
-            del d["areas"]
-        if self.laps is None:
-            del d["laps"]
-        else:
+        """The JSON of a manifest's ``config``; ``areas`` and ``laps`` only when they are set."""
+        d = dataclass_to_dict(self)
+        if self.laps is not None:
             d["laps"] = float(self.laps)
         return d
 

@@ -51,7 +51,7 @@ from sim.areas import area_count, area_of_robot, area_specs, robots_text
 from sim.campus import campus_block, inside, plan
 from sim.config import PREPROCESSED_SHAPE, ConfigError, SimConfig
 from sim.farm import split_robots, start_processes
-from sim.schema import describe, is_int, require_int, require_keys, require_list, require_number, require_object, \
+from common.schema import describe, is_int, require_int, require_keys, require_list, require_number, require_object, \
     require_str
 
 FORMAT = "robot-team-dataset"

@@ -40,7 +40,6 @@ robot's stream moves. A run repeats byte for byte.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections import defaultdict, deque
 from dataclasses import dataclass
@@ -49,7 +48,8 @@ import numpy as np
 
 from common import seeds
 from common.errors import InputError
-from common.numbers import to_float
+from common.numbers import number_text, to_float
+from common.schema import dataclass_to_dict
 from team.messages import check_addressing
 
 # ------------------------------------------------------------------ the path-loss model
@@ -115,19 +115,19 @@ class CommsSpec:
         """The canonical SPEC (what a run records; :func:`parse_comms` reads it back)."""
         terms = []
         if self.range is not None:
-            terms.append(f"range={_num(self.range)}")
+            terms.append(f"range={number_text(self.range)}")
         if self.walls:
             terms.append("walls=on")
             if self.wall_db != WALL_DB:
-                terms.append(f"wall_db={_num(self.wall_db)}")
+                terms.append(f"wall_db={number_text(self.wall_db)}")
         if self.loss:
-            terms.append(f"loss={_num(self.loss)}")
+            terms.append(f"loss={number_text(self.loss)}")
         if self.burst is not None:
-            terms.append(f"burst={_num(self.burst[0])}:{_num(self.burst[1])}")
+            terms.append(f"burst={number_text(self.burst[0])}:{number_text(self.burst[1])}")
         if self.latency:
             terms.append(f"latency={self.latency}")
         if self.bandwidth is not None:
-            terms.append(f"bandwidth={_num(self.bandwidth)}")
+            terms.append(f"bandwidth={number_text(self.bandwidth)}")
             if self.queue != QUEUE:
                 terms.append(f"queue={self.queue}")
         if self.relay:
@@ -136,14 +136,7 @@ class CommsSpec:
         return ",".join(terms) or "walls=off,loss=0"
 
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["burst"] = list(self.burst) if self.burst is not None else None
-        return d
-
-
-def _num(v: float) -> str:
-    v = float(v)
-    return str(int(v)) if v.is_integer() and abs(v) < 1e15 else repr(v)
+        return dataclass_to_dict(self)
 
 
 def _number(key: str, text: str) -> float:

@@ -46,6 +46,8 @@ from tqdm import tqdm
 
 from common import seeds
 from common.errors import InputError, SchemaError
+from common.schema import describe, is_int, non_default, require_bool, require_int, require_keys, require_list, \
+    require_object
 from common.frames import FRAME_DIM
 from memory import (DEFAULT_SPEC, MODEL_PARAMS, NOISE_SOURCE, GNGParams, MemorySpec, MemorySpecError, check_budget,
                     make_memory, parse_memory_spec, with_budget)
@@ -139,7 +141,7 @@ class TeamConfig:
     def validate(self) -> None:
         if not self.team:
             raise TeamConfigError("the team is empty: pass e.g. --team 1,2,3")
-        if not _is_int(self.areas) or not 1 <= self.areas <= MAX_AREAS:
+        if not is_int(self.areas) or not 1 <= self.areas <= MAX_AREAS:
             raise TeamConfigError(f"a campus has 1 to {MAX_AREAS} areas, got {self.areas!r}")
         if len(set(self.team)) != len(self.team):
             raise TeamConfigError(f"a robot is listed twice in --team {','.join(map(str, self.team))}")
@@ -187,7 +189,7 @@ class TeamConfig:
         names = ", ".join(STRATEGIES)
         if self.strategy not in STRATEGIES:
             raise TeamConfigError(f"unknown strategy {self.strategy!r}: --strategy is one of {names}")
-        if not _is_int(self.digest_every) or self.digest_every <= 0:
+        if not is_int(self.digest_every) or self.digest_every <= 0:
             raise TeamConfigError(f"--digest-every must be a positive number of rounds, got {self.digest_every!r} "
                                   f"(it sets how often --strategy targeted sends digests; strategies: {names})")
         if self.digest_every != DIGEST_EVERY and not STRATEGIES[self.strategy].uses_digests:
@@ -262,59 +264,42 @@ class TeamConfig:
 
     @classmethod
     def from_dict(cls, d, where: str = "config") -> "TeamConfig":
-        """The config of a ``result.json``: every key present, none unknown, each of its type."""
-        if not isinstance(d, dict):
-            raise SchemaError(f"{where} must be a JSON object, got {type(d).__name__}")
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - fields)
-        if unknown:
-            raise SchemaError(f"{where}.{unknown[0]} is not a team setting (known: {', '.join(sorted(fields))})")
-        missing = sorted(fields - set(d) - {"events", "strategy", "digest_every", "comms", "areas", "memory", "feature",
-                                             "gng", "answer",
-                                             "keyframe_encoding"})
-        if missing:
-            raise SchemaError(f"{where}.{missing[0]} is missing")
+        """The config of a ``result.json``: every key present (those ``to_dict`` writes only
+        when they are not the defaults may be absent), none unknown, each of its type
+        (:mod:`common.schema`)."""
+        d = require_object(d, where)
+        required = ["team", "period", "blind", "seed", "rounds"]
+        require_keys(d, where, required, [f.name for f in dataclasses.fields(cls) if f.name not in required])
         if ("gng" in d) == ("memory" in d):
             raise SchemaError(f"{where} must hold the memories' parameters: gng (the paper's GNG) or memory "
                               f"(another model), one of them")
-        feature = d.get("feature", DEFAULT_FEATURE)
-        if not isinstance(feature, str) or feature not in FEATURES or "feature" in d and feature == DEFAULT_FEATURE:
-            raise SchemaError(f"{where}.feature must be a feature other than {DEFAULT_FEATURE} (absent: "
-                              f"{DEFAULT_FEATURE}): one of {', '.join(FEATURES)}, got {feature!r}")
+        feature = non_default(d, "feature", DEFAULT_FEATURE, where, f"a feature other than {DEFAULT_FEATURE}: one of "
+                              f"{', '.join(FEATURES)}", valid=lambda v: isinstance(v, str) and v in FEATURES)
         memory = _memory_from(d["memory"], where) if "memory" in d else None
         gng = GNGParams.from_dict(d["gng"], strict=True) if "gng" in d else GNGParams()
         strategy = d.get("strategy", DEFAULT_STRATEGY)
         if not isinstance(strategy, str):
-            raise SchemaError(f"{where}.strategy must be a strategy's name ({', '.join(STRATEGIES)}), got {strategy!r}")
+            raise SchemaError(f"{where}.strategy must be a strategy's name ({', '.join(STRATEGIES)}), got "
+                              f"{describe(strategy)}")
         if "digest_every" in d:
-            if not _is_int(d["digest_every"]):
-                raise SchemaError(f"{where}.digest_every must be a whole number, got {d['digest_every']!r}")
+            require_int(d["digest_every"], f"{where}.digest_every")
             if strategy not in STRATEGIES or not STRATEGIES[strategy].uses_digests:
                 raise SchemaError(f"{where}.digest_every is a setting of the targeted strategy, not of {strategy!r}")
-        team = d["team"]
-        if not isinstance(team, list) or not all(_is_int(r) for r in team):
+        team = require_list(d["team"], f"{where}.team")
+        if not all(is_int(r) for r in team):
             raise SchemaError(f"{where}.team must be a list of robot ids, got {team!r}")
         for key in ("period", "seed", "rounds"):
-            if not _is_int(d[key]):
-                raise SchemaError(f"{where}.{key} must be a whole number, got {d[key]!r}")
-        if not isinstance(d["blind"], bool):
-            raise SchemaError(f"{where}.blind must be true or false, got {d['blind']!r}")
-        areas = d.get("areas", DEFAULT_AREAS)
-        if not _is_int(areas) or "areas" in d and areas == DEFAULT_AREAS:
-            raise SchemaError(f"{where}.areas must be a whole number of areas other than {DEFAULT_AREAS} "
-                              f"(absent: {DEFAULT_AREAS}), got {areas!r}")
-        comms = d.get("comms", "")
-        if not isinstance(comms, str) or "comms" in d and not comms:
-            raise SchemaError(f"{where}.comms must be a link model's SPEC (e.g. \"range=30\"), got {comms!r}")
-        answer = d.get("answer", DEFAULT_ANSWER)
-        if not isinstance(answer, str) or "answer" in d and answer == DEFAULT_ANSWER:
-            raise SchemaError(f"{where}.answer must be an answer rule other than {DEFAULT_ANSWER} (absent: "
-                              f"{DEFAULT_ANSWER}), got {answer!r}")
-        encoding = d.get("keyframe_encoding", DEFAULT_ENCODING)
-        if encoding not in KEYFRAME_ENCODINGS or "keyframe_encoding" in d and encoding == DEFAULT_ENCODING:
-            raise SchemaError(f"{where}.keyframe_encoding must be one of "
-                              f"{', '.join(e for e in KEYFRAME_ENCODINGS if e != DEFAULT_ENCODING)} (absent: "
-                              f"{DEFAULT_ENCODING}), got {encoding!r}")
+            require_int(d[key], f"{where}.{key}")
+        require_bool(d["blind"], f"{where}.blind")
+        areas = non_default(d, "areas", DEFAULT_AREAS, where, f"a whole number of areas other than {DEFAULT_AREAS}",
+                            valid=is_int)
+        comms = non_default(d, "comms", "", where, 'a link model\'s SPEC (e.g. "range=30")',
+                            valid=lambda v: isinstance(v, str))
+        answer = non_default(d, "answer", DEFAULT_ANSWER, where, f"an answer rule other than {DEFAULT_ANSWER}",
+                             valid=lambda v: isinstance(v, str))
+        others = [e for e in KEYFRAME_ENCODINGS if e != DEFAULT_ENCODING]
+        encoding = non_default(d, "keyframe_encoding", DEFAULT_ENCODING, where, f"one of {', '.join(others)}",
+                               valid=lambda v: v in others)
         config = cls(team=tuple(team), period=d["period"], blind=d["blind"], seed=d["seed"], rounds=d["rounds"],
                      gng=gng, events=_events_from(d.get("events", []), where),
                      strategy=strategy, digest_every=d.get("digest_every", DIGEST_EVERY), comms=comms, areas=areas,
@@ -349,7 +334,7 @@ def _events_from(items, where: str) -> tuple:
         raise SchemaError(f"{where}.events must be a list, got {items!r}")
     out = []
     for k, e in enumerate(items):
-        if (not isinstance(e, dict) or set(e) != {"round", "robot", "event"} or not _is_int(e["round"])
+        if (not isinstance(e, dict) or set(e) != {"round", "robot", "event"} or not is_int(e["round"])
                 or not isinstance(e["robot"], str) or not e["robot"].removeprefix("robot").isdigit()):
             raise SchemaError(f"{where}.events[{k}] must be {{round, robot, event}}, got {e!r}")
         out.append((e["round"], int(e["robot"].removeprefix("robot")), e["event"]))
@@ -367,10 +352,6 @@ def parse_events(text: str, kind: str) -> list:
     if not out:
         raise TeamConfigError(f"--{kind} is empty: write ID@ROUND, e.g. --{kind} 3@500")
     return out
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
 
 
 class TeamObserver:
