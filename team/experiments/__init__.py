@@ -9,12 +9,15 @@
   central baselines;
 - ``sweep``: run specs, the resumable parallel runner, the CSV tables; ``engine``: where the
   runs go (``LocalEngine``, this machine's pool, or ``DaskEngine``, a dask.distributed cluster);
-- ``reproduce``: the paper's section 4 (and the demo at a small scale); ``compare``: the
-  strategies study; ``links_study``: the links study;
+- ``study``: the one shape of a study (a grid of runs, its numbers, its report, its
+  figures: ``Study``, ``Plan``) and its driver (``run_study``); ``compare``: the strategies
+  study; ``links_study``: the links study; ``memories``: the memories study;
+  ``reproduce``: the paper's section 4 (and the demo at a small scale);
 - ``answer``: a finished run's memories read back and asked about images or a dataset
   (``robot-team query``);
-- ``report``, ``worth``, ``worth_figures``, ``fits``, ``stats``, ``plots``, ``figures``: the
-  analysis and its pictures;
+- ``report`` (its files; the numbers in ``report_numbers``, the words in
+  ``report_sections``), ``worth``, ``worth_figures``, ``fits``, ``stats``, ``plots``,
+  ``figures``: the analysis and its pictures;
 - ``wording``: the rules of every verdict the reports write (a minimum of samples, an
   interval that excludes 0, the measure's resolution), in one place;
 - ``view``: the observer that feeds ``team.view.FoxgloveView`` from a learning team (the live
@@ -37,6 +40,7 @@ _EXPORTS = {
     "RunSpec": "sweep", "SweepError": "sweep", "grid_specs": "sweep", "run_specs": "sweep",
     "write_tables": "sweep",
     "DaskEngine": "engine", "EngineError": "engine", "LocalEngine": "engine", "make_engine": "engine",
+    "Plan": "study", "Study": "study", "run_study": "study",
     "Scale": "reproduce",
     "CompareScale": "compare", "compare_strategies": "compare",
     "LinksScale": "links_study",

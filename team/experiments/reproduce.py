@@ -230,7 +230,11 @@ def reproduce(out: Path, scale: Scale, jobs: int = 2, progress: bool = True, nam
     """``engine``: where the runs go (:mod:`team.experiments.engine`; None: a
     ``LocalEngine`` of ``jobs`` processes), started here before any work, so that an
     unreachable scheduler fails at once, and closed once the runs are done (an engine
-    starts again on its next use)."""
+    starts again on its next use).
+
+    Not a :class:`team.experiments.study.Study`: its datasets are recorded on the pool of
+    workers that then runs every stage at once, each stage timed by its runs' CPU seconds,
+    and :func:`team.experiments.report.write_report` writes its tables, summary and figures."""
     scale.validate()
     plan(scale)  # every argument is checked before any work
     out = prepare_out(Path(out), name)
