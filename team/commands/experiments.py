@@ -6,7 +6,6 @@ import dataclasses
 import json
 import os
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 from common.errors import InputError
@@ -53,11 +52,10 @@ def cmd_sweep(args) -> int:
         spec.config().validate()  # every event names a robot of every team, within the run
     check_dataset_fits(ds, rounds, args.loop, args.teams)
     with engine_of(args) as engine:
-        if engine is not None:
-            engine.start()  # an unreachable scheduler fails before --out is touched
+        engine.start()  # an unreachable scheduler fails before --out is touched
         out = prepare_out(Path(args.out), "sweep")
         start = time.perf_counter()
-        results = run_specs(ds, out, specs, jobs=args.jobs, progress=not args.quiet, desc="sweep", engine=engine)
+        results = run_specs(ds, out, specs, progress=not args.quiet, desc="sweep", engine=engine)
     robots_csv, teams_csv = write_tables(out, results, specs)
     print(f"{len(specs)} runs ({sum(len(s.team) for s in specs)} memories) in {time.perf_counter() - start:.1f} s: "
           f"{robots_csv}, {teams_csv}")
@@ -67,16 +65,10 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-@contextmanager
 def engine_of(args):
-    """The engine of --engine/--scheduler, closed on leaving: None (local processes) or a
-    DaskEngine, connected by its first use (or ``start()``)."""
-    engine = make_engine(args.engine, args.scheduler, jobs=args.jobs)
-    try:
-        yield engine
-    finally:
-        if engine is not None:
-            engine.close()
+    """The engine of --engine/--scheduler (a context manager that closes it on leaving): a
+    LocalEngine of --jobs processes or a DaskEngine, connected by its first use (or ``start()``)."""
+    return make_engine(args.engine, args.scheduler, jobs=args.jobs)
 
 
 def memories_stage(out: Path, scale, count: int, first_seed: int, jobs: int, progress: bool, engine=None) -> Path:
@@ -96,10 +88,8 @@ def cmd_reproduce(args) -> int:
     start = time.perf_counter()
     scale = Scale(seeds=args.seeds, datasets=args.datasets)
     with engine_of(args) as engine:
-        out = reproduce(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet, engine=engine)
+        out = reproduce(Path(args.out), scale, progress=not args.quiet, engine=engine)
         if args.memories:
-            if engine is not None:
-                engine.start()
             memories_stage(out, MEMORIES_AT_REPRODUCE, scale.datasets, scale.dataset_seed, args.jobs,
                            not args.quiet, engine)
     timings = json.loads((out / "timings.json").read_text())
@@ -114,7 +104,7 @@ def cmd_strategies(args) -> int:
                          teams=tuple(args.teams), periods=tuple(args.periods), seeds=args.seeds,
                          datasets=args.datasets)
     with engine_of(args) as engine:
-        out = compare_strategies(Path(args.out), scale, jobs=args.jobs, progress=not args.quiet, engine=engine)
+        out = compare_strategies(Path(args.out), scale, progress=not args.quiet, engine=engine)
     print(f"strategies compared in {time.perf_counter() - start:.0f} s: {out / 'strategies_report.md'}, "
           f"{out / 'strategies.png'}, {out / 'strategies_cells.csv'}")
     return 0
@@ -122,9 +112,11 @@ def cmd_strategies(args) -> int:
 
 def cmd_demo(args) -> int:
     start = time.perf_counter()
-    out = reproduce(Path(args.out), DEMO_SCALE, jobs=args.jobs, progress=not args.quiet, name="demo")
-    if args.memories:
-        memories_stage(out, MEMORIES_DEMO, DEMO_SCALE.datasets, DEMO_SCALE.dataset_seed, args.jobs, not args.quiet)
+    with make_engine("local", jobs=args.jobs) as engine:
+        out = reproduce(Path(args.out), DEMO_SCALE, progress=not args.quiet, name="demo", engine=engine)
+        if args.memories:
+            memories_stage(out, MEMORIES_DEMO, DEMO_SCALE.datasets, DEMO_SCALE.dataset_seed, args.jobs,
+                           not args.quiet, engine)
     print(f"demo finished in {time.perf_counter() - start:.0f} s. Look at:")
     print(f"  {out / 'report.md'}              our numbers beside the paper's")
     print(f"  {out / 'figure5.png'}            share % against sharing period (paper's Figure 5)")
@@ -146,8 +138,7 @@ def cmd_memories(args) -> int:
         raise InputError("give --dataset and --queries together (a training dataset of robots 1-5 and a held-out one "
                          "of another seed), or neither (the study records its own)")
     with engine_of(args) as engine:
-        if engine is not None:
-            engine.start()
+        engine.start()
         if args.dataset is not None:
             pairs = open_pairs([args.dataset], [args.queries])
         else:

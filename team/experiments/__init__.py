@@ -8,7 +8,7 @@
 - ``queries``, ``baselines``: held-out queries and what they measure; the no-sharing and
   central baselines;
 - ``sweep``: run specs, the resumable parallel runner, the CSV tables; ``engine``: where the
-  runs go (the local pool, or a dask.distributed cluster);
+  runs go (``LocalEngine``, this machine's pool, or ``DaskEngine``, a dask.distributed cluster);
 - ``study``: the one shape of a study (a grid of runs, its numbers, its report, its
   figures: ``Study``, ``Plan``) and its driver (``run_study``); ``compare``: the strategies
   study; ``links_study``: the links study; ``memories``: the memories study;
@@ -39,7 +39,7 @@ _EXPORTS = {
     "CentralMemory": "baselines", "NoSharing": "baselines",
     "RunSpec": "sweep", "SweepError": "sweep", "grid_specs": "sweep", "run_specs": "sweep",
     "write_tables": "sweep",
-    "EngineError": "engine", "make_engine": "engine",
+    "DaskEngine": "engine", "EngineError": "engine", "LocalEngine": "engine", "make_engine": "engine",
     "Plan": "study", "Study": "study", "run_study": "study",
     "Scale": "reproduce",
     "CompareScale": "compare", "compare_strategies": "compare",

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from common.files import write_csv, write_json, write_text
+from team.experiments.engine import engine_or_local
 from team.experiments.sweep import prepare_out, run_groups
 
 
@@ -83,21 +84,23 @@ class Study:
 def run_study(study: Study, out: Path, jobs: int = 2, progress: bool = True, engine=None) -> Path:
     """Run (or resume) ``study`` into ``out`` and write its files; returns ``out``.
 
-    ``engine``: None for local processes (``jobs`` of them), or an engine of
-    :mod:`team.experiments.engine` (started here, after the settings are checked and before
-    ``out`` is touched, so that an unreachable scheduler fails at once); passed as given to
-    :func:`team.experiments.sweep.run_groups`."""
+    ``engine``: where the runs go, an engine of :mod:`team.experiments.engine` (None: a
+    ``LocalEngine`` of ``jobs`` processes), started here, after the settings are checked and
+    before ``out`` is touched, so that an unreachable scheduler fails at once; every stage
+    runs on it (:func:`team.experiments.sweep.run_groups`), and its workers are closed
+    once the runs are done, before the figures (an engine starts again on its next use)."""
     study.validate()
-    if engine is not None:
+    with engine_or_local(engine, jobs) as engine:
         engine.start()
-    out = prepare_out(Path(out), study.command)
-    plan = study.plan(out, progress)
-    timings = dict(plan.timings)
-    results = {}
-    for stage, groups in plan.stages.items():
-        start = time.perf_counter()
-        results.update(run_groups(out, groups, jobs=jobs, progress=progress, desc=stage, engine=engine))
-        timings[stage] = time.perf_counter() - start
+        out = prepare_out(Path(out), study.command)
+        plan = study.plan(out, progress)
+        timings = dict(plan.timings)
+        results = {}
+        for stage, groups in plan.stages.items():
+            start = time.perf_counter()
+            results.update(run_groups(out, groups, progress=progress, desc=stage, engine=engine))
+            timings[stage] = time.perf_counter() - start
+        engine.close()
     numbers = study.numbers(out, plan, results)
     study.figures(out, numbers)
     for name, (columns, rows) in study.tables(numbers).items():
