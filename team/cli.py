@@ -4,19 +4,26 @@ On top of everything: it imports each command module, and nothing imports it. Ba
 (the project's own :class:`common.errors.InputError`, or an ``OSError`` on a path the
 user gave) is printed as one line naming the problem and the fix, exit 2; anything else
 is a bug and shows its traceback, exit 1. Ctrl-C (or SIGTERM) is one line and exit 130,
-also in the first seconds while the libraries load; once a command has finished, it exits
-0 whatever signal comes while Python shuts down. A closed standard output (``| head -1``)
+also in the first seconds while the libraries load, and no thread left behind holds the
+exit (:func:`_leave_if_held`); once a command has finished, it exits 0 whatever signal
+comes while Python shuts down. A closed standard output (``| head -1``)
 does not stop a run (:mod:`common.console`).
 """
 
 import os
 import signal
 import sys
+import time
 
 
 def _as_program() -> bool:
     """Whether this process is the command line (``python -m team``, ``robot-team``), not a
     program that imports it (the tests): only then are its signals ours to set."""
+    if "--multiprocessing-fork" in getattr(sys, "orig_argv", ()):
+        # A sweep's worker, started by multiprocessing: it is given the parent's sys.argv, and
+        # re-runs the ``robot-team`` script (so imports this module) as it starts; its signals
+        # are the pool's (team.experiments.sweep), not the command line's.
+        return False
     spec = getattr(sys.modules.get("__main__"), "__spec__", None)
     return (spec is not None and spec.name == "team.__main__") or os.path.basename(sys.argv[0]) == "robot-team"
 
@@ -116,6 +123,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted. Every output is written whole or not at all: what was complete is kept, "
               f"nothing half-written was left behind; run the same command again to go on", file=sys.stderr)
+        if _as_program():
+            _finished(130)
+            _leave_if_held(130)
         return 130
     except InputError as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
@@ -130,6 +140,31 @@ def main(argv=None) -> int:
             print(f"{prog}: {exc.filename}: {exc.strerror}", file=sys.stderr)
             return 2
         raise
+
+
+#: After an interrupt, how long the threads that Python joins at exit have to end.
+THREADS_GRACE = 10.0
+
+
+def _leave_if_held(code: int) -> None:
+    """After the interrupted line, every output is whole or absent (the interrupt has
+    unwound every staging of the main thread): a thread that Python would join at exit and
+    that does not end soon (one waiting on a process that is gone, say) must not hold the
+    exit. Such threads get ``THREADS_GRACE`` seconds in all; then the process exits at once
+    with ``code``, its standard streams flushed."""
+    import threading
+
+    deadline = time.monotonic() + THREADS_GRACE
+    for t in threading.enumerate():
+        if t is not threading.current_thread() and not t.daemon:
+            t.join(max(0.0, deadline - time.monotonic()))
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.current_thread()):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
 
 
 def _finished(code: int) -> None:

@@ -299,6 +299,44 @@ def test_a_stopped_sweep_stops_at_once_with_one_line(small_dataset, tmp_path, ho
     assert all(p.name.startswith(".") for p in (out / "runs").iterdir() if not (p / "result.json").exists())
 
 
+def test_a_stopped_pool_kills_a_worker_deaf_to_sigterm_and_leaves_nothing_for_the_exit(monkeypatch):
+    # The run ignores SIGTERM and then sends the pool's own process SIGTERM: the stop comes while it
+    # runs, whatever the timing. The pool notes the signal, raises KeyboardInterrupt once the worker is
+    # gone (killed when the grace is over) and leaves no thread that Python would wait for at exit: a
+    # manager thread still waiting on a worker held the interpreter's exit for ever (issue 22).
+    import multiprocessing
+    import threading
+
+    from team.experiments import sweep
+
+    monkeypatch.setattr(sweep, "TERM_GRACE", 0.5)
+    deaf = ("import os, signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
+            "os.kill(os.getppid(), signal.SIGTERM); time.sleep(600)")
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    with pytest.raises(KeyboardInterrupt):
+        with sweep.RunPool(1) as pool:
+            pool.call([(exec, (deaf,), "deaf")], lambda key, value: None)
+    assert multiprocessing.active_children() == []
+    assert [t.name for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon] == []
+    assert {s: signal.getsignal(s) for s in handlers} == handlers
+
+
+def test_a_sweep_worker_does_not_take_the_command_lines_signals():
+    # A worker of the installed robot-team script runs the script again as it starts (multiprocessing's
+    # spawn, with the parent's sys.argv): it imported team.cli, which took Ctrl-C and SIGTERM as the
+    # command line's, and a Ctrl-C while it started printed a second line
+    import subprocess
+    import sys
+
+    code = ("import signal, sys; sys.argv = ['/usr/bin/robot-team', 'sweep']; import team.cli; "
+            "print(signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))")
+    worker = subprocess.run([sys.executable, "-c", code, "--multiprocessing-fork"], cwd=ROOT, capture_output=True,
+                            text=True, timeout=120)
+    program = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert worker.returncode == program.returncode == 0, (worker.stderr, program.stderr)
+    assert "_interrupted_while_loading" in program.stdout and "_interrupted_while_loading" not in worker.stdout
+
+
 # ------------------------------------------------------------------ a run repeated from its own output
 
 

@@ -10,8 +10,10 @@
   strategy, what is measured and the format version); any other run in its place is redone, and replaced only
   when the new one is complete.
 - Stopping: Ctrl-C or SIGTERM stops the workers at once (they ignore SIGINT, and are
-  terminated by the main process); a worker whose main process dies (even by SIGKILL)
-  exits too, by a parent-death signal, so no worker goes on alone.
+  terminated by the main process, killed if they do not end within seconds); the main
+  process notes the signal while the pool runs and stops the pool itself, so that no lock
+  of the pool is left taken (:class:`RunPool`). A worker whose main process dies (even by
+  SIGKILL) exits too, by a parent-death signal, so no worker goes on alone.
 - :func:`write_tables`: ``results.csv`` (one row per robot per run) and ``teams.csv``
   (one row per run).
 """
@@ -22,12 +24,14 @@ import ctypes
 import gc
 import json
 import multiprocessing as mp
+import multiprocessing.connection
 import os
 import shutil
 import signal
 import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -447,30 +451,147 @@ def _cost(spec: RunSpec) -> float:
     return -spec.rounds * len(spec.team) * (1 + (len(spec.team) - 1) / spec.period)
 
 
+class _Wake:
+    """A pipe that wakes a waiting main thread: :meth:`set` from a signal handler or from
+    another thread (it takes no lock), :meth:`wait` for it or for other file descriptors."""
+
+    def __init__(self):
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._read, False)
+        os.set_blocking(self._write, False)
+
+    def set(self, *_) -> None:
+        try:
+            os.write(self._write, b"\0")
+        except BlockingIOError:  # the pipe is full: the waiter is woken already
+            pass
+
+    def wait(self, fds=()) -> list:
+        """Wait until one of ``fds`` is ready or :meth:`set` was called (since the last
+        wait); returns the ready ones of ``fds``."""
+        ready = mp.connection.wait([self._read, *fds])
+        if self._read in ready:
+            try:
+                while os.read(self._read, 4096):
+                    pass
+            except BlockingIOError:
+                pass
+        return [f for f in ready if f != self._read]
+
+    def close(self) -> None:
+        os.close(self._read)
+        os.close(self._write)
+
+
+class _NotedSignals:
+    """While entered in the main thread, SIGINT and SIGTERM are noted instead of raising
+    KeyboardInterrupt wherever the main thread happens to be: each is appended to
+    ``signals`` and sets ``wake``, and the code that waits raises KeyboardInterrupt itself,
+    where it holds no lock. (concurrent.futures and threading take locks that the pool's
+    manager thread needs too, a future's condition, the pool's shutdown lock: a
+    KeyboardInterrupt raised between a lock's acquiring and its release leaves it taken
+    for ever, and the manager thread, which the interpreter joins at exit, waits for it for
+    ever.) On leaving, the handlers are what they were. In another thread than the main
+    one (no signal handler runs there) it notes nothing."""
+
+    def __init__(self, wake: _Wake):
+        self.signals = []
+        self._wake = wake
+        self._previous = {}
+
+    def _note(self, signum, frame) -> None:
+        self.signals.append(signum)
+        self._wake.set()
+
+    def __enter__(self) -> "_NotedSignals":
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._previous[s] = signal.signal(s, self._note)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+
+    @contextmanager
+    def ignoring_ctrl_c(self):
+        """A block (the workers' spawning) with Ctrl-C ignored, not noted: an ignored
+        signal stays ignored through exec, a handler does not."""
+        if signal.SIGINT not in self._previous:
+            yield
+            return
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, self._note)
+
+
+def _alive(processes) -> dict:
+    """{sentinel: process} of those of ``processes`` that have not exited."""
+    sentinels = {p.sentinel: p for p in processes}
+    gone = set(mp.connection.wait(list(sentinels), 0)) if sentinels else set()
+    return {s: p for s, p in sentinels.items() if s not in gone}
+
+
+def _wait_exited(live: dict, limit: float) -> dict:
+    """Wait up to ``limit`` seconds for the processes of ``live`` ({sentinel: process}) to
+    exit; returns those still running."""
+    live = dict(live)
+    deadline = time.monotonic() + limit
+    while live:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            break
+        for s in mp.connection.wait(list(live), left):
+            live.pop(s, None)
+    return live
+
+
+def _signal(live: dict, signum) -> None:
+    for p in live.values():
+        try:
+            os.kill(p.pid, signum)  # it has not exited, so it is not reaped: the pid is still its own
+        except ProcessLookupError:
+            pass
+
+
+#: How long a worker has, after SIGTERM, to remove what it was building and exit before it
+#: gets SIGKILL (a worker inside a long compiled call runs its handler only after it
+#: returns); and how long the pool's manager thread has to end once the workers are gone.
+TERM_GRACE = 10.0
+MANAGER_GRACE = 10.0
+
+
 class RunPool:
     """The local worker processes of a sweep, kept open across :func:`run_specs` calls
     (``reproduce`` runs every stage on one pool: the workers start, import and read each
-    dataset once). Started on first use; closed on leaving the ``with`` block. A failure
-    or Ctrl-C while it runs stops every worker at once and closes the pool."""
+    dataset once). Started on first use; closed on leaving the ``with`` block (stopped at
+    once when an exception leaves it). A failure, Ctrl-C or SIGTERM while it runs stops
+    every worker at once and closes the pool, and leaves nothing of it for the interpreter
+    to wait for at exit: the signal's KeyboardInterrupt is raised once the workers are gone
+    (never inside the pool's own code, whose locks its manager thread needs)."""
 
     def __init__(self, jobs: int):
         self.jobs = jobs
         self._pool = None
+        self._wake = None
 
     def __enter__(self) -> "RunPool":
         return self
 
-    def __exit__(self, *exc) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.abort()
+        else:
+            self.close()
 
     def _start(self) -> ProcessPoolExecutor:
         # The workers start with Ctrl-C ignored (an ignored signal stays ignored through exec;
         # a blocked one does not stay blocked), so a Ctrl-C to the process group while one is
         # still starting cannot kill it half-way through Python's start-up. The main process
-        # ignores Ctrl-C only while it spawns them (they are spawned when the first run is
-        # submitted).
+        # ignores Ctrl-C only while it spawns them (they are spawned when the first runs are
+        # submitted, in call): a Ctrl-C in those milliseconds is lost, a SIGTERM is noted.
         if self._pool is None:
             self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=mp.get_context("spawn"),
                                              initializer=_die_with_parent, initargs=(os.getpid(),))
@@ -484,44 +605,121 @@ class RunPool:
 
     def call(self, calls, on_done) -> None:
         """Call each ``(function, args, key)`` of ``calls`` on the pool (submitted in this
-        order); ``on_done(key, value)`` as each returns. The first failure stops the pool."""
-        main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-        try:
-            pool = self._start()
-            pending = {pool.submit(fn, *args): key for fn, args, key in calls}
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
-        try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    key = pending.pop(fut)
-                    on_done(key, fut.result())
-        except BaseException:
-            del pending
-            self.abort()
-            raise
+        order); ``on_done(key, value)`` as each returns. The first failure, Ctrl-C or
+        SIGTERM stops the pool (a signal as KeyboardInterrupt, raised here once the workers
+        are gone)."""
+        if self._wake is None:
+            self._wake = _Wake()
+        wake = self._wake
+        finished = []  # done futures, appended by the pool's manager thread (or here)
+
+        def done(fut) -> None:
+            finished.append(fut)
+            wake.set()
+
+        with _NotedSignals(wake) as noted:
+            try:
+                pending = {}
+                with noted.ignoring_ctrl_c():  # SIGTERM is noted meanwhile; the workers spawn here
+                    pool = self._start()
+                    for fn, args, key in calls:
+                        pending[pool.submit(fn, *args)] = key
+                for fut in pending:
+                    fut.add_done_callback(done)
+                while pending:
+                    if noted.signals:
+                        raise KeyboardInterrupt
+                    if finished:
+                        fut = finished.pop(0)
+                        on_done(pending.pop(fut), fut.result())
+                    else:
+                        wake.wait()
+            except BaseException:
+                self.abort()
+                raise
+
+    def close(self) -> None:
+        """Let the workers end (no run is pending once :meth:`call` has returned) and close
+        the pool; Ctrl-C or SIGTERM meanwhile stops them at once (KeyboardInterrupt)."""
+        if self._pool is None:
+            return
+        self._wake = self._wake or _Wake()
+        with _NotedSignals(self._wake) as noted:
+            manager = getattr(self._pool, "_executor_manager_thread", None)
+            processes = list((getattr(self._pool, "_processes", None) or {}).values())
+            live = _alive(processes)
+            self._pool.shutdown(wait=False)
+            while live and not noted.signals:
+                for s in self._wake.wait(list(live)):
+                    live.pop(s, None)
+            if noted.signals:
+                self.abort()
+                raise KeyboardInterrupt
+            self._pool = None
+            self._end(manager, processes)
+            del manager, processes
+        gc.collect()  # now, not at exit: the pool's queues' semaphores are released when it is collected
 
     def abort(self) -> None:
         """Stop now: no queued run starts, and the running ones are ended (their staged
-        directories are hidden and removed by the next sweep)."""
+        directories are hidden and removed by the next sweep). Every worker is gone and the
+        pool's manager thread has ended when this returns (a worker that does not end on
+        SIGTERM within ``TERM_GRACE`` seconds is killed). A second Ctrl-C or SIGTERM cannot
+        cut it short."""
         pool, self._pool = self._pool, None
         if pool is None:
             return
-        processes = list(getattr(pool, "_processes", {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for p in processes:
-            if p.is_alive():
-                p.terminate()
-        for p in processes:
-            p.join(timeout=30)
-        pool.shutdown(wait=True)  # the workers are gone: this only closes the pool's queues
+        self._wake = self._wake or _Wake()
+        with _NotedSignals(self._wake):
+            manager = getattr(pool, "_executor_manager_thread", None)
+            processes = list((getattr(pool, "_processes", None) or {}).values())
+            results = getattr(pool, "_result_queue", None)
+            calls = getattr(pool, "_call_queue", None)
+            # A reader of the calls pipe that outlives the workers: stopping them, the manager
+            # thread closes its own and may still send a worker that is dying its "stop"
+            # (Python 3.11), which would fail with a broken pipe and print its traceback.
+            try:
+                reader = os.dup(calls._reader.fileno())
+            except (AttributeError, OSError):  # no pool started, or the manager closed it already
+                reader = None
+            pool.shutdown(wait=False, cancel_futures=True)
+            live = _alive(processes)
+            _signal(live, signal.SIGTERM)
+            live = _wait_exited(live, TERM_GRACE)
+            _signal(live, signal.SIGKILL)
+            _wait_exited(live, TERM_GRACE)
+            if results is not None:
+                # The workers are gone, and with them every other writer of the results pipe: a
+                # result cut short by the stop can no longer hold the manager thread in its read.
+                results._writer.close()
+            self._end(manager, processes, reader)
+            del pool, manager, processes, results, calls, live
         # Drop the pool now, not at exit: its queues' semaphores are released when it is
-        # collected (the traceback would keep it alive until the interpreter exits).
-        del pool, processes
+        # collected (the traceback of a stop would keep it alive until the interpreter exits).
         gc.collect()
+
+    def _end(self, manager, processes, reader=None) -> None:
+        """The pool is shut down and its workers have exited: reap them and wait for its
+        manager thread (it has nothing left to wait for). ``reader``: a reader of the calls
+        pipe, emptied meanwhile (what the manager thread still sends goes nowhere) and closed."""
+        for p in processes:
+            p.join(0)
+        deadline = time.monotonic() + MANAGER_GRACE
+        if reader is not None:
+            os.set_blocking(reader, False)  # (the only other readers were the workers, gone)
+        while manager is not None and manager.is_alive() and time.monotonic() < deadline:
+            if reader is not None:
+                try:
+                    while os.read(reader, 65536):
+                        pass
+                except BlockingIOError:
+                    pass
+            manager.join(0.05 if reader is not None else max(0.0, deadline - time.monotonic()))
+        if reader is not None:
+            os.close(reader)
+        if manager is None or not manager.is_alive():  # nothing can set the wake pipe any more
+            self._wake.close()
+            self._wake = None
 
 
 # ------------------------------------------------------------------ tables
