@@ -121,8 +121,10 @@ class LocalEngine:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, exc, tb):
+        """Closed on leaving; stopped at once (the pool's abort) when an exception leaves."""
+        if self.pool is not None:
+            self.pool.__exit__(exc_type, exc, tb)
         return False
 
     def run(self, out: Path, work, results: dict, bar, cpu: dict | None = None) -> None:
