@@ -123,7 +123,9 @@ def test_a_teammates_certificate_cannot_publish_as_another_robot(small_dataset, 
                                        "--key-file", tls / "team.key", "--team", team, "--as", 1, "--count", 5,
                                        out=tmp_path / "forge.json")
         procs.append(thief)
-        thief_lines.wait(r"outsider done: .*", timeout=180)
+        # it puts only once it has a route from and to every robot (its links are the ones it dials)
+        thief_lines.wait(r"outsider ready: routes to robots 1,2,3", timeout=260)   # past its own --timeout 240: its line says why
+        thief_lines.wait(r"outsider done: .*", timeout=60)
         assert _round_of(lines, 1) < rounds - 300, "the thief came too late"
         _finish(proc, lines)
         thief.stdin.close()
@@ -134,11 +136,9 @@ def test_a_teammates_certificate_cannot_publish_as_another_robot(small_dataset, 
     result = json.loads((out / "result.json").read_text())
     robots = result["net"]["robots"]
     rejected = {name: {k: v for k, v in r["messages_rejected"].items() if v} for name, r in robots.items()}
-    # Its puts alternate, forged (robot 1's key) and malformed (its own): a robot that got the malformed ones
-    # got them over the link the forged ones took, at the same time. (Zenoh routes a put to the subscribers it
-    # knows of when it is made; which of robots 1 and 2 it knew of first is zenoh's.)
-    assert {"malformed": 5} in (rejected["robot1"], rejected["robot2"]), rejected
-    assert all(r in ({}, {"malformed": 5}) for r in rejected.values()), rejected
+    # Its puts alternate, forged (robot 1's key) and malformed (its own), once it knew every robot's
+    # subscription: robots 1 and 2 got the malformed ones, over the links the forged ones took, at the same time.
+    assert rejected["robot1"] == rejected["robot2"] == {"malformed": 5}, rejected
     assert rejected["robot3"] == {}            # it does not listen to its own key expression
     for name, r in robots.items():             # and not one forged keyframe of robot 1 was taken
         assert r["messages_received"]["keyframe"] == 2 * rounds // 5, name

@@ -30,7 +30,10 @@ from the key expressions it sees. Modes:
 - ``forge``: with the team key, signs keyframes of robot ``--as`` that would pass every
   check (this run's nonce, read from the traffic; sequence numbers far ahead) and
   publishes them on robot ``--as``'s key expression; and malformed ones on its own
-  certificate's robot's (``--cert-of``), which that certificate may use.
+  certificate's robot's (``--cert-of``), which that certificate may use. It puts only once
+  it has a route from every robot of ``--team`` (a marker of each has come) and to each (its
+  publishers know each robot's subscription: see :func:`mode_forge`), and says so
+  (``outsider ready: routes to robots 1,2,3``); else one line, exit 2.
 
 Each mode prints one line when it is connected and ready (``outsider ready``) and one when
 it is done; the tests wait for those.
@@ -110,11 +113,15 @@ def bad_messages(run_id: bytes, as_id: int, other_id: int, sources: tuple, key: 
 
 def config(args):
     """A plain zenoh peer's config: zenoh's defaults, the robots' endpoints, and only the
-    credentials it was given."""
+    credentials it was given. It listens nowhere and gossips nothing (zenoh's default peer
+    listens on ``tcp/[::]:0``, every interface): its links are the ones it dials, to
+    ``--connect``, each with its credentials, and stay on the address given."""
     c = zenoh.Config()
     c.insert_json5("mode", '"peer"')
+    c.insert_json5("listen/endpoints", "[]")
     c.insert_json5("connect/endpoints", json.dumps(args.connect.split(",")))
     c.insert_json5("scouting/multicast/enabled", "false")
+    c.insert_json5("scouting/gossip/enabled", "false")
     tls = {}
     if args.ca:
         tls = {"root_ca_certificate_base64": base64.b64encode(Path(args.ca).read_bytes()).decode(),
@@ -322,34 +329,69 @@ def mode_token(args, session) -> int:
     return 0
 
 
+def _tokens_seen(session, prefix: str, team: tuple, timeout: float) -> set:
+    """The robots of ``team`` whose liveliness token this session has been told of within
+    ``timeout`` (a liveliness subscriber with history, declared now)."""
+    seen, lock, every = set(), threading.Lock(), threading.Event()
+
+    def on(sample):
+        parts = _parts(str(sample.key_expr))
+        if parts and parts[3].isdigit() and sample.kind == zenoh.SampleKind.PUT:
+            with lock:
+                seen.add(int(parts[3]))
+                if seen >= set(team):
+                    every.set()
+    sub = session.liveliness().declare_subscriber(f"{prefix}/alive/*", on, history=True)
+    every.wait(timeout)
+    sub.undeclare()
+    with lock:
+        return set(seen)
+
+
 def mode_forge(args, session) -> int:
     team = tuple(int(t) for t in args.team.split(","))
     sources = tuple(source_name(r) for r in team) + (NOISE_SOURCE,)
     key = wire.read_key_file(args.key_file)
+    prefix = f"{wire.KEY_PREFIX}/{wire.team_id(key).hex()}"
     traffic = Traffic(session, key)
     await_peers(session, args)
-    print("outsider ready", flush=True)
-    got = traffic.wait(lambda k, p: (_parts(k) or [0, 0, 0, 0])[2] == "marker", args.timeout)
-    if got is None:
-        print("forge: no traffic from the team: is it running, at --connect?", file=sys.stderr)
-        return 2
+    # A route from every robot: a marker of each has come (its link to this peer is up and its
+    # access control lets this certificate be sent the team's messages).
+    markers, end = {}, time.monotonic() + args.timeout
+    while set(markers) != set(team):
+        got = traffic.wait(lambda k, p: (_parts(k) or [0, 0, 0, 0])[2] == "marker", max(0.0, end - time.monotonic()))
+        if got is None:
+            missing = sorted(set(team) - set(markers))
+            print(f"forge: no marker came from robots {','.join(map(str, missing))} within {args.timeout:g} s "
+                  f"(--timeout): no route from them; is the team running, at --connect?", file=sys.stderr)
+            return 2
+        markers[int(_parts(got[0])[3])] = got
     team_hex, run_id = _parts(got[0])[1], got[1][6:22]
     traffic.sub.undeclare()      # else its own subscription is the "subscriber" its publishers wait for
+    # A route to every robot: its publishers are declared first, then a liveliness subscriber.
+    # Each robot answers on its one link in order, its subscription matching the publishers'
+    # key expressions before its token (both declared by it long before), so once every
+    # robot's token is seen, the publishers know every robot's subscription.
+    pubs = {ke: publisher(session, ke) for ke in (f"{wire.KEY_PREFIX}/{team_hex}/keyframe/{rid}"
+                                                   for rid in (args.as_id, args.cert_of))}
+    alive = _tokens_seen(session, prefix, team, max(0.0, end - time.monotonic()))
+    if alive != set(team):
+        missing = sorted(set(team) - alive)
+        print(f"forge: the liveliness token of robots {','.join(map(str, missing))} did not come within "
+              f"{args.timeout:g} s (--timeout): no route to them", file=sys.stderr)
+        return 2
+    print(f"outsider ready: routes to robots {','.join(map(str, team))}", flush=True)
     rng = np.random.default_rng(args.seed)
     image = rng.random(FRAME, dtype=np.float32).astype("<f4")
     prov = [0.0] * len(sources)
     prov[team.index(args.as_id)] = 1.0
-    pubs = {}
     sent = {"forged": 0, "own malformed": 0}
     for k in range(args.count):
         for rid, payload, what in (
                 (args.as_id, wire.encode(wire.keyframe(run_id, args.as_id, 0, 10 ** 12 + k, 1, sources, prov,
                                                         image.tobytes(), time.time_ns()), key), "forged"),
                 (args.cert_of, b"not a message" * (k + 1), "own malformed")):
-            ke = f"{wire.KEY_PREFIX}/{team_hex}/keyframe/{rid}"
-            if ke not in pubs:
-                pubs[ke] = publisher(session, ke)
-            pubs[ke].put(payload)
+            pubs[f"{wire.KEY_PREFIX}/{team_hex}/keyframe/{rid}"].put(payload)
             sent[what] += 1
     _write(args.out, {"sent": sent})
     print(f"outsider done: {json.dumps(sent)}", flush=True)
