@@ -132,24 +132,15 @@ def agreement(config: TeamConfig, dataset: str, lockstep: bool, loop: bool) -> d
 
 def zenoh_config(listen, connect, tls: Credentials | None = None, team=(), team_id: bytes = b"",
                  viewer: bool = False):
-    """Peer mode, explicit endpoints only (multicast and gossip scouting off), shared memory
-    off, a short lease, zenoh's message size limited to the largest valid message; with
-    ``tls``, mutual TLS and access control (:mod:`team.net.tls`; ``viewer``: the team's
-    viewer may listen).
-
-    Gossip is off because each robot is given every teammate's endpoint: with it, a robot
-    dialled whatever listening address a linked peer gossiped, on any interface, over any
-    protocol (a peer listening on zenoh's default ``tcp/[::]:0`` got a plain TCP link from
-    every robot, whose access control, seeing no certificate, denied it everything; and as
-    zenoh keeps one link per pair of peers, that link could win the race against the peer's
-    own TLS one, so which robots it could reach was left to chance)."""
+    """Peer mode, explicit endpoints, multicast scouting off, shared memory off, a short
+    lease, zenoh's message size limited to the largest valid message; with ``tls``, mutual
+    TLS and access control (:mod:`team.net.tls`; ``viewer``: the team's viewer may listen)."""
     import zenoh
     c = zenoh.Config()
     c.insert_json5("mode", '"peer"')
     c.insert_json5("listen/endpoints", json.dumps(list(listen)))
     c.insert_json5("connect/endpoints", json.dumps(list(connect)))
     c.insert_json5("scouting/multicast/enabled", "false")
-    c.insert_json5("scouting/gossip/enabled", "false")
     c.insert_json5("transport/shared_memory/enabled", "false")
     c.insert_json5("transport/link/tx/lease", str(LEASE_MS))
     c.insert_json5("transport/link/tx/keep_alive", str(KEEP_ALIVE))
