@@ -59,6 +59,7 @@ nav:
   - The campus and N areas: campus.md
   - Links between robots: links.md
   - Memory models and features: memories.md
+  - "The memories study: a full run": memories-study.md
   - Robots over zenoh: zenoh.md
   - Sweeps on dask: dask.md
   - Your own footage: footage.md

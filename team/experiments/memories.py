@@ -194,17 +194,23 @@ def measure_group(training_path: str, queries_path: str, run_dirs, rules, percen
     return [cell_measures(Path(d), training, qds, rules, percentile, contexts=contexts) for d in run_dirs]
 
 
+#: Runs measured by one call of a worker: their context is made once per call (a few seconds),
+#: and the progress bar moves once per call.
+MEASURE_CHUNK = 30
+
+
 def measure_runs(out: Path, groups, datasets, rules, jobs: int = 2, progress: bool = True) -> dict:
     """Every run's :func:`cell_measures`, by spec name: the runs of one dataset, feature and
-    team size go to one worker together (their queries, places and calibration inputs are
-    made once), on ``jobs`` local processes."""
+    team size go to a worker together, up to :data:`MEASURE_CHUNK` at a time (their queries,
+    places and calibration inputs are made once per call), on ``jobs`` local processes."""
     batches = {}
     for k, (_training, specs) in enumerate(groups):
         for spec in specs:
             batches.setdefault((k, spec.feature, len(spec.team)), []).append(spec.name)
     calls = [(measure_group, (str(datasets[k][0].path), str(datasets[k][1].path),
-                              [str(out / "runs" / name) for name in names], tuple(rules)), names)
-             for (k, _f, _n), names in batches.items()]
+                              [str(out / "runs" / name) for name in chunk], tuple(rules)), chunk)
+             for (k, _f, _n), names in batches.items()
+             for chunk in (names[i:i + MEASURE_CHUNK] for i in range(0, len(names), MEASURE_CHUNK))]
     measured = {}
     bar = tqdm(total=sum(len(names) for names in batches.values()), desc="measuring", unit="run",
                disable=not progress, dynamic_ncols=True, leave=False)
@@ -504,16 +510,18 @@ def draw_figures(out: Path, rows: list) -> None:
         ax.set_ylabel("team place recall@1 (%)")
         ax.legend(fontsize=7)
         write_figure(out / name, fig, dpi=100)
-    fig = Figure(figsize=(7, 4.5), dpi=100)
+    effects = sorted(sharing_effects(rows), key=lambda e: (e["feature"], e["model"], e["budget"], int(e["period"])))
+    fig = Figure(figsize=(7, max(4.5, 1.2 + 0.14 * len(effects))), dpi=100)  # a readable row per bar
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    effects = sharing_effects(rows)
     labels = [f"{e['model']} {e['budget']} {e['feature']} p{e['period']}" for e in effects]
     means = [e["difference"]["mean"] for e in effects]
     lo = [e["difference"]["mean"] - e["difference"]["lo"] if np.isfinite(e["difference"]["lo"]) else 0 for e in effects]
     hi = [e["difference"]["hi"] - e["difference"]["mean"] if np.isfinite(e["difference"]["hi"]) else 0 for e in effects]
     ax.barh(range(len(means)), means, xerr=[lo, hi], color=["C2" if m >= 0 else "C3" for m in means])
     ax.set_yticks(range(len(means)), labels, fontsize=7)
+    ax.set_ylim(-0.7, len(means) - 0.3)
+    ax.invert_yaxis()
     ax.axvline(0, color="k", lw=0.8)
     ax.set_xlabel("sharing minus no sharing: team place recall (points)")
     fig.tight_layout()
