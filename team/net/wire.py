@@ -370,13 +370,16 @@ def pixel_bytes(dtype: int, values: int) -> int:
 
 
 def pixel_values(msg: WireMessage) -> np.ndarray:
-    """float64 values of a keyframe's pixels, decoded by its dtype code (checked)."""
-    if msg.dtype == DTYPE_F32LE:
-        return np.frombuffer(msg.pixels, dtype="<f4").astype(np.float64)
-    if msg.dtype == DTYPE_F16LE:
-        return np.frombuffer(msg.pixels, dtype="<f2").astype(np.float64)
-    lo, hi = np.frombuffer(msg.pixels[:8], dtype="<f4").astype(np.float64)
-    return lo + np.frombuffer(msg.pixels[8:], dtype=np.uint8) * ((hi - lo) / 255.0)
+    """float64 values of a keyframe's pixels, decoded by its dtype code (checked). A forged
+    or damaged message may hold a signalling NaN, whose cast raises numpy's "invalid"
+    warning: ignored here, since what is not finite is rejected ("pixels") by the check."""
+    with np.errstate(invalid="ignore"):
+        if msg.dtype == DTYPE_F32LE:
+            return np.frombuffer(msg.pixels, dtype="<f4").astype(np.float64)
+        if msg.dtype == DTYPE_F16LE:
+            return np.frombuffer(msg.pixels, dtype="<f2").astype(np.float64)
+        lo, hi = np.frombuffer(msg.pixels[:8], dtype="<f4").astype(np.float64)
+        return lo + np.frombuffer(msg.pixels[8:], dtype=np.uint8) * ((hi - lo) / 255.0)
 
 
 def _check_keyframe(msg: WireMessage, sources: tuple, shape: tuple = FRAME_SHAPE, dtype: int = DTYPE_F32LE) -> None:
