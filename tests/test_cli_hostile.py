@@ -310,8 +310,8 @@ def test_a_stopped_pool_kills_a_worker_deaf_to_sigterm_and_leaves_nothing_for_th
     from team.experiments import sweep
 
     monkeypatch.setattr(sweep, "TERM_GRACE", 0.5)
-    deaf = ("import os, signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
-            "os.kill(os.getppid(), signal.SIGTERM); time.sleep(600)")
+    deaf = ("import os, signal; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
+            "os.kill(os.getppid(), signal.SIGTERM); signal.pause()")  # deaf until SIGKILL
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     with pytest.raises(KeyboardInterrupt):
         with sweep.RunPool(1) as pool:

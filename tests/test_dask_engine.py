@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT, popen_cli, run_cli
-from team.experiments.sweep import grid_specs, run_specs, write_tables
+from team.experiments.engine import run_specs
+from team.experiments.sweep import grid_specs, write_tables
 
 GRID = ["--teams", "2,3", "--periods", "5,15,25", "--seeds", 3, "--rounds", 200]  # 18 runs
 RUNS = 18

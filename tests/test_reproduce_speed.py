@@ -7,7 +7,8 @@ from dataclasses import replace
 import team.experiments.runner as run_module
 import team.experiments.sweep as sweep
 from team.experiments.engine import LocalEngine
-from team.experiments.sweep import bundles, execute, grid_specs, run_groups, run_specs
+from team.experiments.engine import run_groups, run_specs
+from team.experiments.sweep import bundles, execute, grid_specs
 
 
 def _files(run_dir):

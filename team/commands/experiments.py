@@ -23,7 +23,8 @@ from team.experiments.memories import REPRODUCE as MEMORIES_AT_REPRODUCE
 from team.experiments.memories import SCALES, open_pairs, recorded_pairs, run_study, with_headline
 from team.experiments.queries import QuerySet
 from team.experiments.reproduce import DEMO_SCALE, PAPER_PERIODS, PAPER_TEAMS, Scale, reproduce, training_dirs
-from team.experiments.sweep import (check_dataset_fits, curves, grid_specs, prepare_out, run_specs, team_of,
+from team.experiments.engine import run_specs
+from team.experiments.sweep import (check_dataset_fits, curves, grid_specs, prepare_out, team_of,
                                     write_tables)
 from team.strategies import STRATEGIES
 

@@ -37,7 +37,7 @@ _EXPORTS = {
     "MessageLog": "observers", "ShareTrace": "observers",
     "QuerySet": "queries", "QueryTrace": "queries",
     "CentralMemory": "baselines", "NoSharing": "baselines",
-    "RunSpec": "sweep", "SweepError": "sweep", "grid_specs": "sweep", "run_specs": "sweep",
+    "RunSpec": "sweep", "SweepError": "sweep", "grid_specs": "sweep", "run_specs": "engine",
     "write_tables": "sweep",
     "DaskEngine": "engine", "EngineError": "engine", "LocalEngine": "engine", "make_engine": "engine",
     "Plan": "study", "Study": "study", "run_study": "study",

@@ -4,7 +4,7 @@
 Both are engines of one interface: ``start()`` (connect, or nothing to do), ``close()``
 (stop the workers; a closed engine starts again on its next use), a context manager that
 closes on leaving, and ``run(out, work, results, bar, cpu)``, which the sweep's
-:func:`team.experiments.sweep.run_groups` calls with the runs left to do; ``pool`` is the
+:func:`run_groups` calls with the runs left to do; ``pool`` is the
 engine's local :class:`team.experiments.sweep.RunPool` that other work (recording the
 datasets of ``reproduce``) may use, or None.
 
@@ -53,11 +53,15 @@ import uuid
 from concurrent.futures import CancelledError
 from pathlib import Path
 
+from tqdm import tqdm
+
 from common.errors import InputError
 from common.files import StagedDirectory, write_bytes
 from sim.dataset import MANIFEST, DatasetError, open_dataset
-from team.experiments.sweep import (RunPool, bundles, cached_dataset, collect_results, execute, execute_bundle,
-                                    run_cost)
+from sim.features import DEFAULT_FEATURE, dataset_features
+from team.experiments.rundir import complete_result
+from team.experiments.sweep import (RunPool, SweepError, bundles, cached_dataset, collect_results, execute,
+                                    execute_bundle, recorded_identity, run_cost, run_identity)
 
 ENGINES = ("local", "dask")
 WORKER_WAIT = 300.0  # seconds a scheduler may take to get its first worker
@@ -87,6 +91,55 @@ def make_engine(name: str = "local", scheduler: str | None = None, jobs: int = 2
     if name == "local":
         return LocalEngine(jobs)
     return DaskEngine(scheduler, jobs, ship=ship)
+
+
+
+def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: str = "runs",
+              engine=None, cpu: dict | None = None) -> dict:
+    """Run every spec not already complete under ``out/runs``; results by spec name.
+
+    ``engine`` runs them (:mod:`team.experiments.engine`): a ``LocalEngine`` (this
+    machine's processes, kept open across calls while it is), a ``DaskEngine`` (its dask
+    cluster); None, the default, is a ``LocalEngine`` of ``jobs`` processes made for this
+    call. ``cpu``, if given, receives the CPU seconds of each run done here (local engine
+    only)."""
+    return run_groups(out, [(ds, specs)], jobs=jobs, progress=progress, desc=desc, engine=engine, cpu=cpu)
+
+
+def run_groups(out: Path, groups, jobs: int = 2, progress: bool = True, desc: str = "runs", engine=None,
+               cpu: dict | None = None) -> dict:
+    """:func:`run_specs` for several datasets at once: ``groups`` is [(dataset, specs)].
+    On local processes every run of every group goes to one pool, the costliest first, so
+    that no group waits for another's last run."""
+    out = Path(out)
+    names = [s.name for _, specs in groups for s in specs]
+    if len(set(names)) != len(names):
+        raise SweepError("two runs of the sweep have the same name: a setting is listed twice")
+    results, work = {}, []
+    for ds, specs in groups:
+        sha = ds.identity
+        # Each feature once per dataset, here, before the workers read it (sim.features).
+        for feature in sorted({s.feature for s in specs} - {DEFAULT_FEATURE}):
+            dataset_features(ds, feature)
+            for q in sorted({s.queries for s in specs if s.feature == feature} - {None}):
+                dataset_features(open_dataset(q), feature)
+        query_sha = {q: open_dataset(q).identity for q in {s.queries for s in specs} - {None}}
+        todo = []
+        for spec in specs:
+            done = complete_result(out / "runs" / spec.name)
+            if done is not None and recorded_identity(done) == run_identity(spec, sha, query_sha.get(spec.queries)):
+                results[spec.name] = done
+            else:
+                todo.append(spec)
+        work.append((ds, todo))
+    bar = tqdm(total=len(names), initial=len(results), desc=desc, unit="run", disable=not progress,
+               dynamic_ncols=True, leave=False)
+    try:
+        with engine_or_local(engine, jobs) as runner:
+            runner.run(out, work, results, bar, cpu)
+    finally:
+        bar.close()
+    return results
 
 
 @contextlib.contextmanager

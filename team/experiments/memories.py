@@ -1,7 +1,7 @@
 """``robot-team memories``: one study of what each memory design is worth to the team.
 
 A grid of team runs (the sweep's machinery, resumable, on local processes or a dask
-cluster: :func:`team.experiments.sweep.run_groups`) over memory models x features x node
+cluster: :func:`team.experiments.engine.run_groups`) over memory models x features x node
 budgets x sharing periods, for teams of the given sizes, over learning seeds x datasets,
 each run measured on held-out queries. The sharing ``none`` of a cell is the no-sharing
 baseline learned in the same run (each robot's memory had it never shared), so sharing

@@ -28,7 +28,8 @@ from sim.simulation import lap_speeds
 from sim.dataset import DatasetError, open_dataset, record
 from team.experiments.report import write_report
 from team.experiments.engine import engine_or_local
-from team.experiments.sweep import RunSpec, SweepError, grid_specs, prepare_out, run_groups, team_of, write_tables
+from team.experiments.engine import run_groups
+from team.experiments.sweep import RunSpec, SweepError, grid_specs, prepare_out, team_of, write_tables
 from team.experiments.worth import render_worth, worth_numbers
 
 PAPER_TEAMS = (2, 3, 4, 5)

@@ -7,7 +7,7 @@ datasets, by stage (``plan``, which records or reuses its datasets), the numbers
 from the finished runs (``numbers``), and the files it writes from those numbers (its
 tables, documents, report and figures). :func:`run_study` does the steps every study
 shares, once: check, prepare ``--out`` (new, or an earlier output of the same command:
-resumed), run each stage through :func:`team.experiments.sweep.run_groups` (a run already
+resumed), run each stage through :func:`team.experiments.engine.run_groups` (a run already
 complete is not redone), compute the numbers, write every file atomically and
 ``timings.json`` (wall-clock seconds of each stage).
 
@@ -25,7 +25,8 @@ from pathlib import Path
 
 from common.files import write_csv, write_json, write_text
 from team.experiments.engine import engine_or_local
-from team.experiments.sweep import prepare_out, run_groups
+from team.experiments.engine import run_groups
+from team.experiments.sweep import prepare_out
 
 
 @dataclass
@@ -87,7 +88,7 @@ def run_study(study: Study, out: Path, jobs: int = 2, progress: bool = True, eng
     ``engine``: where the runs go, an engine of :mod:`team.experiments.engine` (None: a
     ``LocalEngine`` of ``jobs`` processes), started here, after the settings are checked and
     before ``out`` is touched, so that an unreachable scheduler fails at once; every stage
-    runs on it (:func:`team.experiments.sweep.run_groups`), and its workers are closed
+    runs on it (:func:`team.experiments.engine.run_groups`), and its workers are closed
     once the runs are done, before the figures (an engine starts again on its next use)."""
     study.validate()
     with engine_or_local(engine, jobs) as engine:

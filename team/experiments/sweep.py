@@ -1,7 +1,7 @@
 """Many team runs on one recorded dataset: run specs, the resumable parallel runner, tables.
 
 - A :class:`RunSpec` is one run of an experiment; its directory is ``runs/<name>``.
-- :func:`run_specs` runs every spec that is not already complete, on an engine
+- :func:`team.experiments.engine.run_specs` runs every spec that is not already complete, on an engine
   (:mod:`team.experiments.engine`): this machine's worker processes (a :class:`RunPool`)
   by default, or a dask cluster.
   A run counts as complete only when its ``result.json`` and memory
@@ -43,9 +43,8 @@ from common.errors import InputError
 from common.files import STAGED, check_output_dir, process_alive, remove_staging, write_csv, write_json
 from memory import GNGParams
 from sim.dataset import open_dataset
-from sim.features import DEFAULT_FEATURE, dataset_features
+from sim.features import DEFAULT_FEATURE
 from team.experiments.queries import QUERY_EVERY, QUERY_STRIDE, QuerySet
-from team.experiments.rundir import complete_result
 from team.experiments.runner import RESULT_FORMAT_VERSION, RunCache, RunOptions, dataset_record, lone_key, run_team
 from team.sources import DatasetSource
 from team.messages import DEFAULT_ENCODING, DEFAULT_STRATEGY
@@ -156,7 +155,7 @@ def run_identity(spec: RunSpec, dataset_sha: str, query_sha: str | None = None) 
     return out
 
 
-def _recorded_identity(result: dict) -> dict | None:
+def recorded_identity(result: dict) -> dict | None:
     try:
         spec = dict(result["spec"])
         spec.pop("name", None)
@@ -371,56 +370,6 @@ def _remove_stale_partials(runs: Path) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
-def run_specs(ds, out: Path, specs, jobs: int = 2, progress: bool = True, desc: str = "runs",
-              engine=None, cpu: dict | None = None) -> dict:
-    """Run every spec not already complete under ``out/runs``; results by spec name.
-
-    ``engine`` runs them (:mod:`team.experiments.engine`): a ``LocalEngine`` (this
-    machine's processes, kept open across calls while it is), a ``DaskEngine`` (its dask
-    cluster); None, the default, is a ``LocalEngine`` of ``jobs`` processes made for this
-    call. ``cpu``, if given, receives the CPU seconds of each run done here (local engine
-    only)."""
-    return run_groups(out, [(ds, specs)], jobs=jobs, progress=progress, desc=desc, engine=engine, cpu=cpu)
-
-
-def run_groups(out: Path, groups, jobs: int = 2, progress: bool = True, desc: str = "runs", engine=None,
-               cpu: dict | None = None) -> dict:
-    """:func:`run_specs` for several datasets at once: ``groups`` is [(dataset, specs)].
-    On local processes every run of every group goes to one pool, the costliest first, so
-    that no group waits for another's last run."""
-    from team.experiments.engine import engine_or_local  # the engines build on this module
-
-    out = Path(out)
-    names = [s.name for _, specs in groups for s in specs]
-    if len(set(names)) != len(names):
-        raise SweepError("two runs of the sweep have the same name: a setting is listed twice")
-    results, work = {}, []
-    for ds, specs in groups:
-        sha = ds.identity
-        # Each feature once per dataset, here, before the workers read it (sim.features).
-        for feature in sorted({s.feature for s in specs} - {DEFAULT_FEATURE}):
-            dataset_features(ds, feature)
-            for q in sorted({s.queries for s in specs if s.feature == feature} - {None}):
-                dataset_features(open_dataset(q), feature)
-        query_sha = {q: open_dataset(q).identity for q in {s.queries for s in specs} - {None}}
-        todo = []
-        for spec in specs:
-            done = complete_result(out / "runs" / spec.name)
-            if done is not None and _recorded_identity(done) == run_identity(spec, sha, query_sha.get(spec.queries)):
-                results[spec.name] = done
-            else:
-                todo.append(spec)
-        work.append((ds, todo))
-    bar = tqdm(total=len(names), initial=len(results), desc=desc, unit="run", disable=not progress,
-               dynamic_ncols=True, leave=False)
-    try:
-        with engine_or_local(engine, jobs) as runner:
-            runner.run(out, work, results, bar, cpu)
-    finally:
-        bar.close()
-    return results
-
-
 def collect_results(bundle, done, results: dict, cpu: dict | None, bar) -> None:
     """A bundle's results (:func:`execute_bundle`) into ``results`` (and ``cpu``), and the bar on."""
     for spec, (result, seconds) in zip(bundle, done):
@@ -551,7 +500,7 @@ MANAGER_GRACE = 10.0
 
 
 class RunPool:
-    """The local worker processes of a sweep (a ``LocalEngine``'s), kept open across :func:`run_specs` calls
+    """The local worker processes of a sweep (a ``LocalEngine``'s), kept open across :func:`team.experiments.engine.run_specs` calls
     (``reproduce`` runs every stage on one pool: the workers start, import and read each
     dataset once). Started on first use; closed on leaving the ``with`` block (stopped at
     once when an exception leaves it). A failure, Ctrl-C or SIGTERM while it runs stops
