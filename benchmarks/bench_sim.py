@@ -8,6 +8,14 @@ camera's render time with its render groups against its own area's group alone,
 the real-time factor, and the wall time of recording a dataset on one process and on
 two (the baseline and the ratio, measured in the same run).
 
+A recording against its floor (issue 26, target 2; ``--floor-frames``, best of ``--repeats``,
+interleaved): the floor is the CPU seconds per tick of the patrol itself (physics, patrol
+control, the 5 cameras at the dataset's render size and their preprocessing to 80x60 grey:
+``CampusSim.frames`` and ``preprocess``, in this process); beside it, ``sim.dataset.record``
+of the same config on one process (in this process: its CPU clock) with and without its H.264
+previews. The ratios recording / floor are printed against the target of 1.3x, with the load
+average.
+
 For campuses of N areas (``--areas``, one robot each): the build (MJCF, compile with and
 without the areas' textures shared, renderer), the textures on the GPU, one tick's physics
 and patrol control, and each tick's rendering at 320x240 with the culling against drawing
@@ -17,6 +25,7 @@ every area, frame by frame alternated on the same patrol (``bench_areas``).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -115,6 +124,52 @@ def bench_dataset(frames: int, jobs: int) -> float:
         return time.perf_counter() - start
 
 
+def _floor_tick(frames: int) -> float:
+    """CPU seconds per tick of the patrol a recording films: physics, control, 5 cameras
+    and their preprocessing, nothing written."""
+    config = SimConfig(seed=0, frames=frames)
+    sim = CampusSim(config)
+    start = time.process_time()
+    for tick in sim.frames(frames):
+        for f in tick:
+            preprocess(f.rgb)
+    spent = time.process_time() - start
+    sim.close()
+    return spent / frames
+
+
+def _recording_tick(frames: int, previews: bool) -> float:
+    """CPU seconds per tick of ``record`` on one process (this one), with or without previews."""
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.process_time()
+        record(SimConfig(seed=0, frames=frames), Path(tmp) / "ds", jobs=1, previews=previews, progress=False)
+        return (time.process_time() - start) / frames
+
+
+def bench_recording_floor(frames: int, repeats: int) -> dict:
+    """Best of ``repeats`` (interleaved) CPU seconds per tick: the floor, a recording with
+    previews and one without."""
+    best = {"floor": float("inf"), "previews": float("inf"), "data": float("inf")}
+    for _ in range(repeats):
+        best["floor"] = min(best["floor"], _floor_tick(frames))
+        best["previews"] = min(best["previews"], _recording_tick(frames, True))
+        best["data"] = min(best["data"], _recording_tick(frames, False))
+    return best
+
+
+def print_recording_floor(frames: int, repeats: int, target: float = 1.3) -> None:
+    load = os.getloadavg()[0]
+    b = bench_recording_floor(frames, repeats)
+    floor = b["floor"]
+    print(f"recording against its floor ({frames} ticks of 5 robots, one process, CPU seconds, best of {repeats}, "
+          f"load average {load:.1f} before, {os.getloadavg()[0]:.1f} after):")
+    print(f"  floor (physics, control, 5 cameras, preprocessing): {floor * 1e3:.1f} ms per tick")
+    for key, what in (("data", "recorded without previews"), ("previews", "recorded with H.264 previews")):
+        ratio = b[key] / floor
+        print(f"  {what}: {b[key] * 1e3:.1f} ms per tick, {ratio:.2f}x the floor "
+              f"(target <= {target}x: {'met' if ratio <= target else 'not met'})")
+
+
 def bench_areas(n: int, ticks: int = 6) -> dict:
     """A campus of ``n`` areas: build times (s), textures, physics per tick, and render ms per
     tick (all ``n`` cameras, 320x240) culled and drawing everything, alternated."""
@@ -202,10 +257,17 @@ def main() -> int:
     parser.add_argument("--skip-dataset", action="store_true")
     parser.add_argument("--areas", default="5,20,50", help="campus sizes of the areas benchmark (default 5,20,50)")
     parser.add_argument("--areas-only", action="store_true", help="only the campuses of --areas")
+    parser.add_argument("--floor-frames", type=int, default=500,
+                        help="ticks of the recording-against-its-floor timing (default 500)")
+    parser.add_argument("--repeats", type=int, default=3, help="best of this many for the floor timing (default 3)")
+    parser.add_argument("--floor-only", action="store_true", help="only the recording against its floor")
     args = parser.parse_args()
     ns = [int(v) for v in args.areas.split(",") if v]
     if args.areas_only:
         print_areas(ns)
+        return 0
+    if args.floor_only:
+        print_recording_floor(args.floor_frames, args.repeats)
         return 0
 
     bare, controlled = bench_physics()
@@ -229,6 +291,7 @@ def main() -> int:
     print(f"whole patrol (physics + 5 cameras at 320x240 + preprocessing), one process: real-time factor {rtf:.2f}x "
           f"({rtf * 10:.1f} ticks/s)")
     print_areas(ns)
+    print_recording_floor(args.floor_frames, args.repeats)
     if not args.skip_dataset:
         one = bench_dataset(args.frames, jobs=1)
         two = bench_dataset(args.frames, jobs=2)

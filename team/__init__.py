@@ -29,7 +29,7 @@ from common.exports import lazy_exports
 
 _EXPORTS = {
     "QueryAnswers": "team", "Robot": "team", "Team": "team", "TeamConfig": "team",
-    "TeamConfigError": "team", "TeamObserver": "team", "query_memories": "team",
+    "TeamConfigError": "team", "TeamObserver": "team", "match_memories": "team", "query_memories": "team",
     "share_percent": "team", "source_name": "team", "team_memory": "team", "team_shares": "team",
     "DIGEST_EVERY": "strategies", "STRATEGIES": "strategies", "SharingStrategy": "strategies",
     "make_strategy": "strategies",

@@ -536,10 +536,11 @@ class QueryAnswers:
         return self.answer_source
 
 
-def query_memories(askers, frames: np.ndarray, rule: str | AnswerRule = DEFAULT_ANSWER) -> QueryAnswers:
-    """Ask each of ``askers`` (anything with ``name``, ``memory`` and ``sources``: a robot,
-    a baseline's memory) for the best match of each query frame (n, 4800); the team's
-    answer by ``rule`` (:mod:`team.answers`)."""
+def match_memories(askers, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each of ``askers``' best match of each query frame (n, dim): ``(node, sq_distance,
+    source)``, [n, R] each (R askers, in order): the best node's index, its squared distance
+    and its dominant source. What :func:`query_memories` asks before its rule answers, for
+    a caller that answers the same frames by several rules."""
     frames = np.asarray(frames)
     askers = list(askers)
     if not askers:
@@ -551,8 +552,18 @@ def query_memories(askers, frames: np.ndarray, rule: str | AnswerRule = DEFAULT_
         nodes.append(idx)
         dists.append(d2)
         sources.append(np.asarray(asker.sources)[dominant[idx]])
-    dist = np.stack(dists, axis=1)
-    node, source = np.stack(nodes, axis=1), np.stack(sources, axis=1)
+    return np.stack(nodes, axis=1), np.stack(dists, axis=1), np.stack(sources, axis=1)
+
+
+def query_memories(askers, frames: np.ndarray, rule: str | AnswerRule = DEFAULT_ANSWER,
+                   matched: tuple | None = None) -> QueryAnswers:
+    """Ask each of ``askers`` (anything with ``name``, ``memory`` and ``sources``: a robot,
+    a baseline's memory) for the best match of each query frame (n, 4800); the team's
+    answer by ``rule`` (:mod:`team.answers`). ``matched``: :func:`match_memories` of the
+    same askers and frames, if already made (the same answers)."""
+    frames = np.asarray(frames)
+    askers = list(askers)
+    node, dist, source = match_memories(askers, frames) if matched is None else matched
     rule = parse_answer(rule) if isinstance(rule, str) else rule
     if rule.text() == DEFAULT_ANSWER:
         return QueryAnswers(robots=tuple(a.name for a in askers), node=node, sq_distance=dist, source=source,

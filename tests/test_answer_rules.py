@@ -13,7 +13,7 @@ from team.answers import AnswerRuleError, check_percentile, parse_answer
 from team.experiments.queries import (NodePlaces, QuerySet, familiarity_measures, memory_measures, own_inputs, unseen_queries)
 from team.experiments.sweep import RunSpec
 from team.sources import DatasetSource
-from team.team import Team, TeamConfig, query_memories
+from team.team import Team, TeamConfig, match_memories, query_memories
 
 ROUNDS = 200
 PERCENTILE = 95.0
@@ -61,6 +61,20 @@ def test_vote_of_one_is_nearest(sharing, queries, places):
     vote = memory_measures(sharing.living, queries, places, rule="vote:1")
     assert vote.pop("answer") == {"rule": "vote:1", "messages_per_query": 6.0}
     assert vote == near
+
+
+@pytest.mark.parametrize("rule", ["nearest", "vote:5", "expert"])
+def test_answers_from_matches_made_once_are_the_answers(sharing, queries, rule):
+    """The memories study matches each memory once and answers by every rule from it."""
+    matched = match_memories(sharing.living, queries.frames64)
+    once = query_memories(sharing.living, queries.frames64, rule, matched=matched)
+    fresh = query_memories(sharing.living, queries.frames64, rule)
+    same_answers(once, fresh)
+    for key in ("node", "sq_distance", "source", "messages"):
+        np.testing.assert_array_equal(getattr(once, key), getattr(fresh, key), err_msg=key)
+    assert once.rule == fresh.rule
+    if rule == "expert":  # a rule that answers some queries from another robot than nearest does
+        assert (once.answer != query_memories(sharing.living, queries.frames64, "nearest").answer).any()
 
 
 def test_expert_on_a_team_without_sharing_is_nearest(alone, queries):

@@ -6,7 +6,8 @@ import json
 import numpy as np
 
 from conftest import cli, run_cli
-from team.experiments.memories import MEASURE_NAMES, headline, pareto, render_report
+from sim.dataset import open_dataset
+from team.experiments.memories import MEASURE_NAMES, cell_measures, headline, pareto, render_report
 
 
 def test_the_demo_study_runs_and_resumes(small_dataset, query_dataset, tmp_path):
@@ -38,6 +39,18 @@ def test_the_demo_study_runs_and_resumes(small_dataset, query_dataset, tmp_path)
     again = run_cli(*args, timeout=600)  # resumed: every run is complete, none is redone
     assert again.returncode == 0, again.stderr
     assert {p.name: (p / "result.json").stat().st_mtime_ns for p in sorted((out / "runs").iterdir())} == stamps
+    # A run measured for its shared memories only (the study's runs of a later period) gives
+    # the same shared numbers as measured with its no-sharing baseline, and the study's cells
+    # hold the numbers of its runs.
+    training, qds = open_dataset(small_dataset.path), open_dataset(query_dataset.path)
+    both = cell_measures(runs[0], training, qds, ("nearest", "expert"))
+    shared = cell_measures(runs[0], training, qds, ("nearest", "expert"), variants=("shared",))
+    assert set(both) == {"shared", "none"} and set(shared) == {"shared"}
+    assert json.dumps(shared["shared"]) == json.dumps(both["shared"])
+    spec = json.loads((runs[0] / "result.json").read_text())["spec"]
+    model = spec["tags"]["model"]
+    for sharing, key in (("5", "shared"), ("none", "none")):
+        assert by[(model, sharing, "nearest")]["place_recall"]["mean"] == both[key]["nearest"]["place_recall"]
 
 
 def _row(sharing: str, place: list) -> dict:

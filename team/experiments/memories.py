@@ -47,7 +47,7 @@ from team.experiments.study import run_study as study_driver
 from team.experiments.sweep import RunPool, RunSpec, prepare_out, team_of
 from team.experiments.wording import MIN_SAMPLES, difference, difference_text, fmt, say, share_interval
 from team.sources import DatasetSource
-from team.team import query_memories
+from team.team import match_memories, query_memories
 
 MODELS = ("gng", "gng-u", "frames", "kcenter", "split")
 NONE = "none"
@@ -140,10 +140,26 @@ def _context_key(config, stride: int) -> tuple:
     return tuple(config.team), int(stride), config.feature, int(config.rounds)
 
 
+class _PlacesOnce:
+    """A :class:`NodePlaces` whose places of each asker's nodes are found once, however many
+    answer rules ask (the same places: the asker's memory does not change)."""
+
+    def __init__(self, places):
+        self.places, self.posed, self._of = places, places.posed, {}
+
+    def of(self, asker):
+        if id(asker) not in self._of:
+            self._of[id(asker)] = (asker, self.places.of(asker))  # the asker kept: its id stays its own
+        return self._of[id(asker)][1]
+
+
 def cell_measures(run_dir: Path, training, qds, rules, percentile: float = DEFAULT_PERCENTILE,
-                  contexts: dict | None = None) -> dict:
+                  contexts: dict | None = None, variants=("shared", NONE)) -> dict:
     """{sharing ("shared" / "none"): {rule: measures}} of one finished run. ``contexts``, a
-    dict kept across calls, holds each :func:`measure_context` once (the same numbers)."""
+    dict kept across calls, holds each :func:`measure_context` once (the same numbers).
+    ``variants``: which of the two to measure (the study takes the no-sharing baseline of
+    one period's runs only: it does not depend on the period). Each memory matches the
+    seen and the unseen queries once, whatever the number of rules that answer them."""
     run = load_run(run_dir)
     config = run.config
     stride = run.result["queries"]["stride"]
@@ -152,21 +168,27 @@ def cell_measures(run_dir: Path, training, qds, rules, percentile: float = DEFAU
     if key not in contexts:
         contexts[key] = measure_context(training, qds, config.team, stride, config.feature, config.rounds)
     ctx = contexts[key]
-    queries, unseen, places = ctx["queries"], ctx["unseen"], ctx["places"]
+    queries, unseen = ctx["queries"], ctx["unseen"]
     inputs = own_inputs(config, ctx["recorded"], ctx["vectors"])
     own_area = {r["name"]: r["area"] for r in run.result["robots"]}
     bandwidth = run.result["bandwidth"]["robots"]
     out = {}
-    for shared in (True, False):
+    for variant in ("shared", NONE):
+        if variant not in variants:
+            continue
+        shared = variant == "shared"
         askers = _askers(run_dir, run, shared)
+        places = _PlacesOnce(ctx["places"])
         limits = [own_threshold(a.memory, inputs[int(a.name.removeprefix("robot"))], percentile) for a in askers]
         memory_bytes = float(np.mean([a.memory.nbytes_held() for a in askers]))
         sent = float(np.mean([bandwidth[a.name]["bytes_per_s"] for a in askers])) if shared else 0.0
+        seen_match = match_memories(askers, queries.frames64)
+        unseen_match = match_memories(askers, unseen.frames64)
         by_rule = {}
         for rule in rules:
-            m = memory_measures(askers, queries, places, rule=rule)
-            seen_ans = query_memories(askers, queries.frames64, rule)
-            unseen_ans = query_memories(askers, unseen.frames64, rule)
+            seen_ans = query_memories(askers, queries.frames64, rule, matched=seen_match)
+            unseen_ans = query_memories(askers, unseen.frames64, rule, matched=unseen_match)
+            m = memory_measures(askers, queries, places, answers=seen_ans, rule=rule)
             seen_odd = ~familiar(seen_ans.answer_sq, seen_ans.answer, limits)
             unseen_odd = ~familiar(unseen_ans.answer_sq, unseen_ans.answer, limits)
             called = seen_odd.sum() + unseen_odd.sum()
@@ -182,16 +204,20 @@ def cell_measures(run_dir: Path, training, qds, rules, percentile: float = DEFAU
                 "unfamiliar_recall": 100 * float(np.mean(unseen_odd)),
                 "messages_per_query": float(np.mean(seen_ans.messages)),
                 "bytes_per_robot_per_s": sent, "memory_bytes": memory_bytes}
-        out["shared" if shared else NONE] = by_rule
+        out[variant] = by_rule
     return out
 
 
-def measure_group(training_path: str, queries_path: str, run_dirs, rules, percentile: float = DEFAULT_PERCENTILE) -> list:
+def measure_group(training_path: str, queries_path: str, run_dirs, rules, percentile: float = DEFAULT_PERCENTILE,
+                  variants=None) -> list:
     """:func:`cell_measures` of each run of ``run_dirs`` (runs of one dataset pair), their
-    contexts made once: what one worker process measures of the study."""
+    contexts made once: what one worker process measures of the study. ``variants``: each
+    run's (None: both)."""
     training, qds = open_dataset(training_path), open_dataset(queries_path)
     contexts = {}
-    return [cell_measures(Path(d), training, qds, rules, percentile, contexts=contexts) for d in run_dirs]
+    variants = [("shared", NONE)] * len(run_dirs) if variants is None else variants
+    return [cell_measures(Path(d), training, qds, rules, percentile, contexts=contexts, variants=v)
+            for d, v in zip(run_dirs, variants)]
 
 
 #: Runs measured by one call of a worker: their context is made once per call (a few seconds),
@@ -199,20 +225,26 @@ def measure_group(training_path: str, queries_path: str, run_dirs, rules, percen
 MEASURE_CHUNK = 30
 
 
-def measure_runs(out: Path, groups, datasets, rules, jobs: int = 2, progress: bool = True) -> dict:
+def measure_runs(out: Path, groups, datasets, rules, jobs: int = 2, progress: bool = True,
+                 none_period: int | None = None) -> dict:
     """Every run's :func:`cell_measures`, by spec name: the runs of one dataset, feature and
     team size go to a worker together, up to :data:`MEASURE_CHUNK` at a time (their queries,
-    places and calibration inputs are made once per call), on ``jobs`` local processes."""
+    places and calibration inputs are made once per call), on ``jobs`` local processes.
+    ``none_period``: measure the no-sharing baseline of the runs of that period only (the
+    study's samples of "none"; the others' baseline is the same memories); None: of every run."""
     batches = {}
     for k, (_training, specs) in enumerate(groups):
         for spec in specs:
-            batches.setdefault((k, spec.feature, len(spec.team)), []).append(spec.name)
+            both = none_period is None or spec.period == none_period
+            batches.setdefault((k, spec.feature, len(spec.team)), []).append(
+                (spec.name, ("shared", NONE) if both else ("shared",)))
     calls = [(measure_group, (str(datasets[k][0].path), str(datasets[k][1].path),
-                              [str(out / "runs" / name) for name in chunk], tuple(rules)), chunk)
-             for (k, _f, _n), names in batches.items()
-             for chunk in (names[i:i + MEASURE_CHUNK] for i in range(0, len(names), MEASURE_CHUNK))]
+                              [str(out / "runs" / name) for name, _ in chunk], tuple(rules), DEFAULT_PERCENTILE,
+                              [v for _, v in chunk]), [name for name, _ in chunk])
+             for (k, _f, _n), runs in batches.items()
+             for chunk in (runs[i:i + MEASURE_CHUNK] for i in range(0, len(runs), MEASURE_CHUNK))]
     measured = {}
-    bar = tqdm(total=sum(len(names) for names in batches.values()), desc="measuring", unit="run",
+    bar = tqdm(total=sum(len(runs) for runs in batches.values()), desc="measuring", unit="run",
                disable=not progress, dynamic_ncols=True, leave=False)
 
     def done(names, values) -> None:
@@ -318,7 +350,8 @@ class MemoriesStudy(Study):
     def numbers(self, out: Path, plan: Plan, results: dict) -> dict:
         scale = self.scale
         groups = plan.stages["memories"]
-        measured_runs = measure_runs(out, groups, self.datasets, scale.rules, jobs=self.jobs, progress=self.progress)
+        measured_runs = measure_runs(out, groups, self.datasets, scale.rules, jobs=self.jobs, progress=self.progress,
+                                     none_period=scale.periods[0])
         samples, timing = {}, {}
         for k, (training, specs) in enumerate(groups):
             for spec in specs:
