@@ -105,45 +105,46 @@ def bench_render_sets(ticks: int = 40) -> dict:
     return {rid: tuple(spent[rid, kind] / ticks for kind in ("own", "set", "all")) for rid in sim.robot_ids}
 
 
-def bench_pipeline(ticks: int = 100) -> float:
-    """Simulated seconds per wall second: physics, control, 5 cameras and preprocessing."""
-    sim = CampusSim(SimConfig(seed=0))
-    start = time.perf_counter()
+def _patrol_seconds(ticks: int, clock=time.perf_counter, config: SimConfig | None = None) -> float:
+    """Seconds (by ``clock``) of ``ticks`` ticks of the 5-robot patrol of ``config`` (default
+    ``SimConfig(seed=0)``): physics, control, 5 cameras and their preprocessing, nothing
+    written (the campus's build not counted)."""
+    sim = CampusSim(config or SimConfig(seed=0))
+    start = clock()
     for tick in sim.frames(ticks):
         for f in tick:
             preprocess(f.rgb)
-    elapsed = time.perf_counter() - start
+    elapsed = clock() - start
     sim.close()
-    return ticks / sim.config.fps / elapsed
+    return elapsed
+
+
+def _record_seconds(frames: int, jobs: int, previews: bool = True, clock=time.perf_counter) -> float:
+    """Seconds (by ``clock``) of ``sim.dataset.record`` of a 5-robot ``frames``-frame dataset."""
+    with tempfile.TemporaryDirectory() as tmp:
+        start = clock()
+        record(SimConfig(seed=0, frames=frames), Path(tmp) / "ds", jobs=jobs, previews=previews, progress=False)
+        return clock() - start
+
+
+def bench_pipeline(ticks: int = 100) -> float:
+    """Simulated seconds per wall second: physics, control, 5 cameras and preprocessing."""
+    return ticks / SimConfig(seed=0).fps / _patrol_seconds(ticks)
 
 
 def bench_dataset(frames: int, jobs: int) -> float:
-    with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        record(SimConfig(seed=0, frames=frames), Path(tmp) / "ds", jobs=jobs, progress=False)
-        return time.perf_counter() - start
+    return _record_seconds(frames, jobs)
 
 
 def _floor_tick(frames: int) -> float:
     """CPU seconds per tick of the patrol a recording films: physics, control, 5 cameras
     and their preprocessing, nothing written."""
-    config = SimConfig(seed=0, frames=frames)
-    sim = CampusSim(config)
-    start = time.process_time()
-    for tick in sim.frames(frames):
-        for f in tick:
-            preprocess(f.rgb)
-    spent = time.process_time() - start
-    sim.close()
-    return spent / frames
+    return _patrol_seconds(frames, time.process_time, SimConfig(seed=0, frames=frames)) / frames
 
 
 def _recording_tick(frames: int, previews: bool) -> float:
     """CPU seconds per tick of ``record`` on one process (this one), with or without previews."""
-    with tempfile.TemporaryDirectory() as tmp:
-        start = time.process_time()
-        record(SimConfig(seed=0, frames=frames), Path(tmp) / "ds", jobs=1, previews=previews, progress=False)
-        return (time.process_time() - start) / frames
+    return _record_seconds(frames, 1, previews, time.process_time) / frames
 
 
 def bench_recording_floor(frames: int, repeats: int) -> dict:
