@@ -259,17 +259,19 @@ def ros_type(name: str) -> str:
 
 def damaged_file_errors() -> tuple:
     """What the libraries that read a bag or an MCAP file document raising for a damaged one:
-    rosbags' reader and (de)serialiser errors, the mcap reader's, protobuf's DecodeError, the
-    zstd decompressors' (a damaged chunk), ``struct.error`` (a record cut short) and the
-    text decoders' (a JSON message or a schema that is not UTF-8 or not JSON). Anything else
-    raised while decoding is a bug of this program and shows its traceback. (Imported when a
-    file is read: rosbags and protobuf are not loaded by ``import sim``.)"""
+    rosbags' reader and (de)serialiser errors, the mcap reader's (a chunk that fails its CRC
+    included), protobuf's DecodeError, the zstd decompressors' (a damaged chunk),
+    ``struct.error`` (a record cut short) and the text decoders' (a JSON message or a schema
+    that is not UTF-8 or not JSON). Anything else raised while decoding is a bug of this
+    program and shows its traceback. (Imported when a file is read: rosbags and protobuf are
+    not loaded by ``import sim``.)"""
     import struct
     import sys
 
     import zstandard
     from google.protobuf.message import DecodeError
     from mcap.exceptions import McapError
+    from mcap.stream_reader import CRCValidationError
     from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag2 import ReaderError
     from rosbags.serde import SerdeError
@@ -279,8 +281,8 @@ def damaged_file_errors() -> tuple:
         from compression.zstd import ZstdError
     else:
         from backports.zstd import ZstdError
-    return (AnyReaderError, ReaderError, SerdeError, TypesysError, McapError, DecodeError, zstandard.ZstdError,
-            ZstdError, struct.error, EOFError, UnicodeDecodeError, json.JSONDecodeError)
+    return (AnyReaderError, ReaderError, SerdeError, TypesysError, McapError, CRCValidationError, DecodeError,
+            zstandard.ZstdError, ZstdError, struct.error, EOFError, UnicodeDecodeError, json.JSONDecodeError)
 
 
 def _typestore():
@@ -340,13 +342,30 @@ def topic_messages(path: Path, topic: str, where: str):
             raise _no_topic(where, topics)
         decoders = {}
         try:
-            for schema, channel, message in reader.iter_messages(topics=[topic], log_time_order=True):
+            for schema, channel, message in _messages(reader, topic):
                 if channel.id not in decoders:
                     decoders[channel.id] = _mcap_decoder(schema, channel, store, protobuf_decoder, where)
                 name, decode = decoders[channel.id]
                 yield name, decode(message.data), int(message.log_time)
         except damaged_file_errors() as exc:
             raise ImportError_(f"{where}: the file is damaged ({type(exc).__name__}: {exc})") from None
+
+
+def _messages(reader, topic: str):
+    """``reader.iter_messages`` of one topic, where a message naming a channel the summary
+    lacks (``mcap`` looks it up and raises ``KeyError``) is what it is, a damaged file; a
+    ``KeyError`` of this program's own decoding is not caught here."""
+    from mcap.exceptions import McapError
+
+    messages = reader.iter_messages(topics=[topic], log_time_order=True)
+    while True:
+        try:
+            item = next(messages)
+        except StopIteration:
+            return
+        except KeyError as exc:
+            raise McapError(f"a message names channel {exc}, which the file's summary lacks") from None
+        yield item
 
 
 def _mcap_decoder(schema, channel, store, protobuf_decoder, where: str):

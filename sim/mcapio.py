@@ -7,8 +7,10 @@ process never share channels), into a hidden temporary file beside the target th
 renamed over it only when complete (``common.files``' rule: nothing half-written looks
 complete). :func:`check_mcap_path` turns an unwritable ``--mcap`` into one line.
 
-Reading: :func:`protobuf_decoder` builds the message class of a protobuf schema from the
-``FileDescriptorSet`` the schema record carries (``google.protobuf``, which the SDK's
+Reading: :func:`open_reader` opens a file with ``mcap``'s reader, which checks every chunk's
+CRC, and checks the summary's CRC against the footer (the records are read by ``mcap``; only the
+CRC-32 is computed here, with ``zlib``). :func:`protobuf_decoder` builds the message class of a
+protobuf schema from the ``FileDescriptorSet`` the schema record carries (``google.protobuf``, which the SDK's
 schemas are written in), so a ``foxglove.RawImage`` read back is decoded by protobuf, not
 by hand.
 """
@@ -171,7 +173,14 @@ class McapReadError(InputError):
 
 
 def open_reader(path):
-    """(open file, ``mcap.reader`` reader, summary) of an MCAP file; one line when it is not one."""
+    """(open file, ``mcap.reader`` reader, summary) of an MCAP file; one line when it is not one
+    or when its summary fails the CRC its footer records.
+
+    The reader validates every chunk's CRC as it reads it (``validate_crcs=True``: a damaged
+    chunk raises ``mcap``'s ``CRCValidationError``); the summary section, which ``mcap`` reads
+    without a check, is checked here against the footer's ``summary_crc`` (the CRC-32 of the
+    bytes from the summary's start through the footer's ``summary_offset_start`` field, as the
+    MCAP specification defines it; 0 means the writer recorded none)."""
     from mcap.reader import make_reader
 
     path = Path(path)
@@ -179,9 +188,54 @@ def open_reader(path):
         raise McapReadError(f"{path} is not a file: give an MCAP file such as recording.mcap#/camera/image_raw")
     f = open(path, "rb")
     try:
-        reader = make_reader(f)
-        summary = reader.get_summary()
+        reader = make_reader(f, validate_crcs=True)
+        footer = _footer(f)
     except Exception as exc:  # mcap raises its own errors (InvalidMagic, EndOfFile...) for a non-MCAP file
         f.close()
         raise McapReadError(f"{path} is not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+    if footer.summary_start != 0 and footer.summary_crc != 0:  # checked before the summary is parsed
+        crc = _summary_crc(f, footer.summary_start)
+        if crc != footer.summary_crc:
+            f.close()
+            raise McapReadError(f"{path}: the file is damaged (its summary's CRC is {crc:#010x}, its footer "
+                                f"records {footer.summary_crc:#010x}): export or copy it again")
+    try:
+        summary = reader.get_summary()
+    except Exception as exc:  # a summary the writer recorded no CRC for, or a footer pointing astray
+        f.close()
+        raise McapReadError(f"{path} is not a readable MCAP file ({type(exc).__name__}: {exc})") from None
     return f, reader, summary
+
+
+def _footer(f):
+    """The footer record of an open MCAP file, read by ``mcap``'s own record reader."""
+    import io
+
+    from mcap.reader import FOOTER_SIZE
+    from mcap.records import Footer
+    from mcap.stream_reader import MAGIC_SIZE, StreamReader
+
+    f.seek(-(FOOTER_SIZE + MAGIC_SIZE), io.SEEK_END)
+    footer = next(StreamReader(f, skip_magic=True).records)
+    if not isinstance(footer, Footer):
+        raise ValueError(f"no footer record at the end of the file (found {type(footer).__name__})")
+    return footer
+
+
+def _summary_crc(f, summary_start: int) -> int:
+    """CRC-32 of the bytes from ``summary_start`` to the footer's ``summary_crc`` field (the
+    footer: opcode, length, summary_start, summary_offset_start, summary_crc; then the magic)."""
+    import io
+    import zlib
+
+    from mcap.stream_reader import MAGIC_SIZE
+
+    end = f.seek(0, io.SEEK_END) - MAGIC_SIZE - 4
+    f.seek(summary_start)
+    crc, left = 0, end - summary_start
+    while left > 0:
+        block = f.read(min(left, 1 << 20))
+        if not block:
+            break
+        crc, left = zlib.crc32(block, crc), left - len(block)
+    return crc

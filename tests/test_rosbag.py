@@ -284,34 +284,82 @@ def test_an_imported_runs_figures_name_the_imported_areas(tmp_path, small_datase
     assert [t.split(":")[0] for t in titles] == ["robot1 (lab)", "robot2 (yard)"]
 
 
-def _damage(path, seed: int) -> None:
-    """Overwrite 20 bytes in the last three quarters of a file (its chunks), the same every run."""
+def _flip(path, spans, seed: int, n: int = 20) -> None:
+    """Invert ``n`` bytes of a file at offsets drawn (by seed, the same every run) from
+    ``spans``, a list of (start, stop) byte ranges."""
     data = bytearray(path.read_bytes())
     rng = np.random.default_rng(np.random.SeedSequence(seed))
-    for i in rng.integers(len(data) // 4, len(data), 20):
-        data[i] ^= 0xFF
+    for k in rng.integers(0, len(spans), n):
+        start, stop = spans[k]
+        data[int(rng.integers(start, stop))] ^= 0xFF
     path.write_bytes(bytes(data))
+
+
+def _chunk_bodies(path):
+    """(start, stop) of the second half of every chunk record of an MCAP file: its compressed
+    messages, wherever a file's contents put them."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) >= 2
+    return [(c.chunk_start_offset + c.chunk_length // 2, c.chunk_start_offset + c.chunk_length) for c in chunks]
+
+
+def _summary_span(path):
+    """(start, stop) of an MCAP file's summary section (its channel and chunk index records)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        reader.get_summary()
+        end = f.seek(0, 2)
+        f.seek(-(8 + 29), 2)  # the magic (8 bytes) after the footer record (29 bytes)
+        footer = f.read(29)
+    summary_start = int.from_bytes(footer[9:17], "little")
+    assert 0 < summary_start < end - 37
+    return [(summary_start, end - 37)]
 
 
 def test_a_damaged_bag_or_mcap_is_one_line_and_a_decoders_bug_shows_its_traceback(tmp_path, small_dataset, capsys,
                                                                                   monkeypatch):
+    import shutil
+
     import sim.importer as importer
     from sim import export_dataset, open_dataset
     from sim.rosbag import export_bag
     from team.cli import main
 
     ds = open_dataset(small_dataset.path)
-    bag, mcap = tmp_path / "bag", tmp_path / "ds.mcap"
+    bag, mcap, summary = tmp_path / "bag", tmp_path / "ds.mcap", tmp_path / "summary.mcap"
     export_bag(ds, bag, progress=False)
     export_dataset(ds, mcap, progress=False)
-    _damage(next(bag.glob("*.mcap")), 1)
-    _damage(mcap, 2)
+    shutil.copy(mcap, summary)
+    bag_file = next(bag.glob("*.mcap"))
+    _flip(bag_file, _chunk_bodies(bag_file), 1)
+    _flip(mcap, _chunk_bodies(mcap), 2)
+    _flip(summary, _summary_span(summary), 3, n=1)  # one byte of the summary, which mcap reads unchecked
     for source, what in ((f"{bag}#/robot1/camera/image_raw", "the bag is damaged"),
-                         (f"{mcap}#/robot1/camera", "the file is damaged")):
+                         (f"{mcap}#/robot1/camera", "the file is damaged"),
+                         (f"{summary}#/robot1/camera", "the file is damaged")):
         code = main(["import", "--quiet", "--out", str(tmp_path / "out"), "--area", f"a={source}"])
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1 and what in err[0], err
     assert not (tmp_path / "out").exists()
+
+    # A file written without CRCs whose chunk holds a message of a channel its summary lacks.
+    from mcap.writer import Writer
+
+    stray = tmp_path / "stray.mcap"
+    with open(stray, "wb") as f:
+        writer = Writer(f, enable_crcs=False)
+        writer.start()
+        channel = writer.register_channel("/robot1/camera", "json", writer.register_schema("x", "jsonschema", b"{}"))
+        writer.add_message(channel, 1, b"{}", 1)
+        writer.add_message(channel + 98, 2, b"{}", 2)
+        writer.finish()
+    with pytest.raises(importer.ImportError_, match=r"the file is damaged .*channel 99, which the file's summary"):
+        list(importer.topic_messages(stray, "/robot1/camera", "a"))
 
     # A bug in a decoder of this program is not a damaged file: it is raised as it is.
     def broken(schema, channel, store, protobuf_decoder, where):
