@@ -98,6 +98,7 @@ CHECKPOINT_EVERY = 100
 START_TIMEOUT = 120.0      # seconds to wait for every teammate before round 0
 STALL_TIMEOUT = 300.0      # seconds a barrier may wait in all (teammates alive but silent): a bug
 RESEND_AFTER = 1.0         # seconds of waiting at a barrier before the last marker is sent again
+CONFIRM_WAIT = 10.0        # seconds a robot done stays for its teammates to say they hold its last marker
 LATENCY_SAMPLES = 20000    # delivery latencies kept per robot (the first ones)
 HELLO_EVERY = 0.05         # seconds between hellos while starting
 CANDIDATES = 4             # nonces remembered per teammate while starting
@@ -236,6 +237,9 @@ class NetRobot:
         self._counts = {}                        # (sender, round) -> keyframes its marker counts
         self._heard_at = {}                      # teammate -> time.monotonic() of its last message of this run
         self._gone_at = {}                       # teammate -> when its liveliness token went
+        self._beat_round = {}                    # teammate -> the newest round its heartbeats gave
+        self._holds_last = False                 # lockstep: holds every living teammate's last marker
+        self._beat_lock = threading.Lock()       # a heartbeat's sequence number and put, from two threads
         self._nonces = {}                        # teammate -> its process nonce of this run
         self._barrier = set()
         self._last_count = 0                     # keyframes sent in the last round done (its marker's count)
@@ -394,9 +398,16 @@ class NetRobot:
     def _heartbeats(self) -> None:
         """The heartbeat thread: an authenticated "alive, at round r" every HEARTBEAT_S."""
         while not self._stop.wait(HEARTBEAT_S):
+            self._beat()
+
+    def _beat(self) -> None:
+        """One heartbeat: "at round r", the next round to do; once this robot has done its last
+        round and holds every living teammate's last marker (lockstep), ``rounds + 1``."""
+        with self._beat_lock:
             self.beat_seq += 1
-            self._publish("heartbeat", wire.heartbeat(self.run_id, self.id, self.incarnation, self.beat_seq,
-                                                      self.next_round, time.time_ns()))
+            at = self.next_round + (1 if self._holds_last else 0)
+            self._publish("heartbeat", wire.heartbeat(self.run_id, self.id, self.incarnation, self.beat_seq, at,
+                                                      time.time_ns()))
 
     def alive(self, rid: int, now: float | None = None) -> bool:
         """Whether teammate ``rid`` is alive: a message of this run from it within the lease,
@@ -435,7 +446,9 @@ class NetRobot:
             self._on_hello(msg)
             return
         self._heard_at[msg.sender] = time.monotonic()
-        if msg.kind == wire.KEYFRAME:
+        if msg.kind == wire.HEARTBEAT:
+            self._beat_round[msg.sender] = max(self._beat_round.get(msg.sender, -1), msg.round)
+        elif msg.kind == wire.KEYFRAME:
             self._pending.setdefault((msg.round, msg.sender), []).append(msg)
             by = self.received_from.setdefault(msg.sender, {})
             by[msg.round] = by.get(msg.round, 0) + 1
@@ -834,7 +847,11 @@ class NetRobot:
 
     def _linger(self) -> None:
         """Lockstep: stay until every teammate in the barrier has done its last round (or gone),
-        so that none waits for a marker of a robot that has left."""
+        so that none waits for a marker of a robot that has left; then say so (a heartbeat of
+        round ``rounds + 1``) and stay until every living teammate in the barrier has said so
+        too, at most :data:`CONFIRM_WAIT` s: a robot that left at once could take its last
+        marker with it (its liveliness token's going can overtake the marker, and a teammate
+        that sees it gone stops waiting for it)."""
         if not self.lockstep:
             return
         last = self.config.rounds - 1
@@ -842,6 +859,13 @@ class NetRobot:
         self._drain()
         while any(self._latest.get(r, -1) < last for r in self._barrier if self.alive(r)):
             if time.monotonic() - start > STALL_TIMEOUT:
+                break
+            self._drain(timeout=0.05)
+        self._holds_last = True
+        self._beat()
+        start = time.monotonic()
+        while any(self._beat_round.get(r, -1) <= self.config.rounds for r in self._barrier if self.alive(r)):
+            if time.monotonic() - start > CONFIRM_WAIT:
                 break
             self._drain(timeout=0.05)
 
