@@ -8,11 +8,11 @@ renamed over it only when complete (``common.files``' rule: nothing half-written
 complete). :func:`check_mcap_path` turns an unwritable ``--mcap`` into one line.
 
 Reading: :func:`open_reader` opens a file with ``mcap``'s reader, which checks every chunk's
-CRC, and checks the summary's CRC against the footer (the records are read by ``mcap``; only the
-CRC-32 is computed here, with ``zlib``). :func:`protobuf_decoder` builds the message class of a
-protobuf schema from the ``FileDescriptorSet`` the schema record carries (``google.protobuf``, which the SDK's
-schemas are written in), so a ``foxglove.RawImage`` read back is decoded by protobuf, not
-by hand.
+CRC, and checks the summary's CRC against the footer (the records are read by ``mcap``; only
+the CRC-32 is computed here, with ``zlib``). :func:`protobuf_decoder` builds the message class
+of a protobuf schema from the ``FileDescriptorSet`` the schema record carries
+(``google.protobuf``, which the SDK's schemas are written in), so a ``foxglove.RawImage`` read
+back is decoded by protobuf, not by hand.
 """
 
 from __future__ import annotations

@@ -307,18 +307,16 @@ def _chunk_bodies(path):
 
 
 def _summary_span(path):
-    """(start, stop) of an MCAP file's summary section (its channel and chunk index records)."""
-    from mcap.reader import make_reader
+    """(start, stop) of an MCAP file's summary section (its channel and chunk index records):
+    from the footer's summary_start to the footer record, read with mcap's record reader."""
+    from mcap.reader import FOOTER_SIZE
+    from mcap.stream_reader import MAGIC_SIZE, StreamReader
 
     with open(path, "rb") as f:
-        reader = make_reader(f)
-        reader.get_summary()
-        end = f.seek(0, 2)
-        f.seek(-(8 + 29), 2)  # the magic (8 bytes) after the footer record (29 bytes)
-        footer = f.read(29)
-    summary_start = int.from_bytes(footer[9:17], "little")
-    assert 0 < summary_start < end - 37
-    return [(summary_start, end - 37)]
+        end = f.seek(-(FOOTER_SIZE + MAGIC_SIZE), 2)
+        footer = next(StreamReader(f, skip_magic=True).records)
+    assert 0 < footer.summary_start < end
+    return [(footer.summary_start, end)]
 
 
 def test_a_damaged_bag_or_mcap_is_one_line_and_a_decoders_bug_shows_its_traceback(tmp_path, small_dataset, capsys,
