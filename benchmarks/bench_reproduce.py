@@ -60,11 +60,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import numpy as np  # noqa: E402
 
 import bench_gng  # noqa: E402
 from common.errors import InputError  # noqa: E402
-from memory import GNGParams  # noqa: E402
+from memory import GNGParams, QueryVectors  # noqa: E402
 from team.experiments import RunSpec, open_run  # noqa: E402
 from team.experiments.reproduce import Scale, reproduce  # noqa: E402
 from team.experiments.sweep import bundles  # noqa: E402
@@ -204,10 +203,11 @@ def measure_floor(dataset: Path, repeats: int) -> dict:
         runs["step"].append(seconds)
         runs["floor_wall"].append(bench_gng.time_floor(stream, FLOOR_NODES))
         runs["step_wall"].append(bench_gng.time_ours(stream, params)[0])
-        # A query sample: every query frame (float64, as a QuerySet holds them; as many as a
-        # team of 5's query set on a 2500-frame reproduction: 250 of each robot) matched at
-        # once against the memory just learned (memory.match, as team.query_memories asks it).
-        frames = stream[:QUERY_FRAMES].astype(np.float64)
+        # A query sample: every query frame (a QuerySet's vectors, checked and their norms
+        # taken once per run; as many as a team of 5's query set on a 2500-frame
+        # reproduction: 250 of each robot) matched at once against the memory just learned
+        # (memory.match, as team.query_memories asks it).
+        frames = QueryVectors.of(stream[:QUERY_FRAMES], stream.shape[1])
         t0 = cpu()
         gng.match(frames)
         runs["match"].append((cpu() - t0) / len(frames))

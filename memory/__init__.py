@@ -14,6 +14,7 @@ from .gng import FRAME_SHAPE, NOISE_SOURCE, GrowingNeuralGas, connected_componen
 from .gngu import GrowingNeuralGasU
 from .kcenter import KCenterCoreset
 from .memfile import MEMORY_FORMAT_VERSION, MemoryFileError, load_memory_arrays
+from .nearest import QueryVectors
 from .params import MODEL_PARAMS, FramesParams, GNGParams, GNGUParams, KCenterParams, SplitParams
 from .protocol import Memory, MemorySpec, MemorySpecError
 from .registry import (DEFAULT_SPEC, MEMORY_MODELS, check_budget, load_memory, make_memory, memory_bytes,
@@ -38,6 +39,7 @@ __all__ = [
     "MemoryFileError",
     "MemorySpec",
     "MemorySpecError",
+    "QueryVectors",
     "NOISE_SOURCE",
     "SplitMemory",
     "SplitParams",

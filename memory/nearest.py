@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SAFETY", "check_finite", "exact_sq_distances", "float32_rank_bound", "nearest", "rank_error_bound"]
+__all__ = ["SAFETY", "QueryVectors", "check_finite", "exact_sq_distances", "float32_rank_bound", "nearest",
+           "rank_error_bound"]
 
 #: Factor on the proven error bound of a fast rank (room for the bound's own rounding).
 SAFETY = 2.0
@@ -34,6 +35,37 @@ _KEEP_FAST_DISTANCE = 1e-6
 # Blocks of about this many float64 values (16 MB) bound the temporaries of a large X.
 _BLOCK_FLOATS = 1 << 21
 _U64 = 2.0 ** -53
+
+
+class QueryVectors:
+    """Query vectors checked once, to be matched against many memories: ``X``, float64
+    (n, dim), C-contiguous and finite, and ``sq_norms``, float64 (n,) ``|x|^2`` of each row.
+
+    Every memory's ``match`` takes one in place of an array and answers exactly as it does
+    for the array (the same rows in float64, the same per-row sums); what it saves is the
+    check of every row and the norms, done here once instead of once per memory asked.
+    Build one with :meth:`of`."""
+
+    __slots__ = ("X", "sq_norms")
+
+    def __init__(self, X: np.ndarray, sq_norms: np.ndarray):
+        self.X, self.sq_norms = X, sq_norms
+
+    @classmethod
+    def of(cls, X, dim: int) -> QueryVectors:
+        """``X`` (n, dim) or (dim,), any real dtype, checked as every ``match`` checks it
+        (ValueError naming the problem), in float64."""
+        from .checks import checked_queries
+
+        X = np.ascontiguousarray(checked_queries(X, dim), dtype=np.float64)
+        return cls(X, np.einsum("ij,ij->i", X, X))
+
+    @property
+    def dim(self) -> int:
+        return int(self.X.shape[1])
+
+    def __len__(self) -> int:
+        return len(self.X)
 
 
 def check_finite(X: np.ndarray) -> None:
@@ -71,7 +103,7 @@ def nearest(X: np.ndarray, W: np.ndarray, w_sq: np.ndarray | None = None,
 
     Args:
         X: (n, dim) float64 (or any real dtype, converted per block), finite: the caller
-            checks.
+            checks; or :class:`QueryVectors` (checked, with their norms).
         W: (z, dim) float64 stored vectors, z >= 1.
         w_sq: float64 (z,) ``einsum("ij,ij->i", W, W)``, if the caller has it.
         exact_distances: return every distance in the difference form; otherwise the fast
@@ -82,6 +114,9 @@ def nearest(X: np.ndarray, W: np.ndarray, w_sq: np.ndarray | None = None,
         (index, sq_distance): int64 (n,) and float64 (n,). The index is exact (the
         smallest difference-form distance, ties to the lowest index) whatever the offset.
     """
+    x_sq_all = None
+    if isinstance(X, QueryVectors):
+        X, x_sq_all = X.X, X.sq_norms
     W = np.asarray(W, dtype=np.float64)
     if w_sq is None:
         w_sq = np.einsum("ij,ij->i", W, W)
@@ -99,7 +134,7 @@ def nearest(X: np.ndarray, W: np.ndarray, w_sq: np.ndarray | None = None,
         rank += w_sq  # |w|^2 - 2 w.x orders nodes as |x - w|^2 does
         best = rank.argmin(axis=1)  # ties: the lowest index
         m = np.arange(len(rows))
-        x_sq = np.einsum("ij,ij->i", rows, rows)
+        x_sq = np.einsum("ij,ij->i", rows, rows) if x_sq_all is None else x_sq_all[start:start + block]
         d = rank[m, best]
         d += x_sq
         np.maximum(d, 0.0, out=d)

@@ -49,8 +49,8 @@ from common.errors import InputError, SchemaError
 from common.schema import describe, is_int, non_default, require_bool, require_int, require_keys, require_list, \
     require_object
 from common.frames import FRAME_DIM
-from memory import (DEFAULT_SPEC, MODEL_PARAMS, NOISE_SOURCE, GNGParams, MemorySpec, MemorySpecError, check_budget,
-                    make_memory, parse_memory_spec, with_budget)
+from memory import (DEFAULT_SPEC, MODEL_PARAMS, NOISE_SOURCE, GNGParams, MemorySpec, MemorySpecError, QueryVectors,
+                    check_budget, make_memory, parse_memory_spec, with_budget)
 from sim.areas import DEFAULT_AREAS, MAX_AREAS
 from sim.dataset import Dataset
 from sim.features import DEFAULT_FEATURE, FEATURES, get_feature
@@ -540,8 +540,9 @@ def match_memories(askers, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     """Each of ``askers``' best match of each query frame (n, dim): ``(node, sq_distance,
     source)``, [n, R] each (R askers, in order): the best node's index, its squared distance
     and its dominant source. What :func:`query_memories` asks before its rule answers, for
-    a caller that answers the same frames by several rules."""
-    frames = np.asarray(frames)
+    a caller that answers the same frames by several rules. ``frames`` may be
+    :class:`memory.QueryVectors` (checked once for every memory asked: the same answers)."""
+    frames = frames if isinstance(frames, QueryVectors) else np.asarray(frames)
     askers = list(askers)
     if not askers:
         raise ValueError("no memory to ask: every robot of the team is dead or not yet joined")
@@ -560,15 +561,16 @@ def query_memories(askers, frames: np.ndarray, rule: str | AnswerRule = DEFAULT_
     """Ask each of ``askers`` (anything with ``name``, ``memory`` and ``sources``: a robot,
     a baseline's memory) for the best match of each query frame (n, 4800); the team's
     answer by ``rule`` (:mod:`team.answers`). ``matched``: :func:`match_memories` of the
-    same askers and frames, if already made (the same answers)."""
-    frames = np.asarray(frames)
+    same askers and frames, if already made (the same answers). ``frames`` may be
+    :class:`memory.QueryVectors`."""
+    frames = frames if isinstance(frames, QueryVectors) else np.asarray(frames)
     askers = list(askers)
     node, dist, source = match_memories(askers, frames) if matched is None else matched
     rule = parse_answer(rule) if isinstance(rule, str) else rule
     if rule.text() == DEFAULT_ANSWER:
         return QueryAnswers(robots=tuple(a.name for a in askers), node=node, sq_distance=dist, source=source,
                             answer=np.argmin(dist, axis=1))
-    c = choose(rule, askers, frames, node, dist, source)
+    c = choose(rule, askers, frames.X if isinstance(frames, QueryVectors) else frames, node, dist, source)
     return QueryAnswers(robots=tuple(a.name for a in askers), node=node, sq_distance=dist, source=source,
                         answer=c.column, answer_node=c.node, answer_sq=c.sq_distance, answer_source=c.source,
                         messages=c.messages, rule=rule.text())
@@ -682,7 +684,8 @@ class Team:
         frames : numpy.ndarray
             uint8 grey frames ``(n, 60, 80)`` (or one ``(60, 80)``), as a dataset's
             ``frames`` hold them, which the team's feature turns into vectors; or the
-            vectors themselves, float32 ``(n, dim)`` (``(n, 4800)`` in [0, 1] for pixels).
+            vectors themselves, float32 ``(n, dim)`` (``(n, 4800)`` in [0, 1] for pixels), or
+            :class:`memory.QueryVectors` of them (checked once, for frames asked many times).
         rule : str, optional
             The answer rule (``nearest``, ``vote:K``, ``expert``); default the config's
             ``answer``.
@@ -692,6 +695,8 @@ class Team:
         QueryAnswers
             Each robot's best node and its squared distance per frame, and the team's answer.
         """
+        if isinstance(frames, QueryVectors):
+            return query_memories(self.living, frames, self.config.answer if rule is None else rule)
         frames = np.asarray(frames)
         if frames.dtype == np.uint8:
             frames = get_feature(self.config.feature).transform(frames)

@@ -65,13 +65,15 @@ def test_vote_of_one_is_nearest(sharing, queries, places):
 
 @pytest.mark.parametrize("rule", ["nearest", "vote:5", "expert"])
 def test_answers_from_matches_made_once_are_the_answers(sharing, queries, rule):
-    """The memories study matches each memory once and answers by every rule from it."""
-    matched = match_memories(sharing.living, queries.frames64)
-    once = query_memories(sharing.living, queries.frames64, rule, matched=matched)
-    fresh = query_memories(sharing.living, queries.frames64, rule)
+    """The memories study matches each memory once (the query set's vectors, checked once)
+    and answers by every rule from it: as every memory asked afresh with the array."""
+    matched = match_memories(sharing.living, queries.vectors)
+    once = query_memories(sharing.living, queries.vectors, rule, matched=matched)
+    fresh = query_memories(sharing.living, queries.frames64, rule)   # an array: checked by every memory
     same_answers(once, fresh)
     for key in ("node", "sq_distance", "source", "messages"):
         np.testing.assert_array_equal(getattr(once, key), getattr(fresh, key), err_msg=key)
+    assert once.sq_distance.tobytes() == fresh.sq_distance.tobytes()
     assert once.rule == fresh.rule
     if rule == "expert":  # a rule that answers some queries from another robot than nearest does
         assert (once.answer != query_memories(sharing.living, queries.frames64, "nearest").answer).any()

@@ -155,6 +155,25 @@ def test_match_is_the_brute_force_nearest_node_on_centred_and_offset_data(spec, 
 
 
 @pytest.mark.parametrize("spec", MODELS)
+@pytest.mark.parametrize("offset", [0.0, 1e4])
+def test_query_vectors_checked_once_match_bit_for_bit_as_the_array(spec, offset):
+    from memory import QueryVectors
+
+    X, prov = synthetic(300, dim=10, offset=offset)
+    m = learned(spec, X, prov)
+    queries, _ = synthetic(200, dim=10, offset=offset, seed=11)
+    for q in (queries.astype(np.float32), queries):
+        index, d2 = m.match(QueryVectors.of(q, 10))
+        want_index, want_d2 = m.match(q)
+        np.testing.assert_array_equal(index, want_index)
+        assert d2.tobytes() == want_d2.tobytes()   # the same bits, not only close
+    with pytest.raises(ValueError, match="shape"):
+        m.match(QueryVectors.of(np.zeros((3, 5)), 5))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        QueryVectors.of(np.full((2, 10), np.inf), 10)
+
+
+@pytest.mark.parametrize("spec", MODELS)
 def test_match_is_exact_for_near_ties_far_from_the_origin(spec):
     # Two stored vectors almost equidistant from each query, at a large common offset: the
     # fast form |w|^2 - 2 w.x cancels (1e8-sized terms for differences of 1e-2) and may pick

@@ -182,12 +182,12 @@ def cell_measures(run_dir: Path, training, qds, rules, percentile: float = DEFAU
         limits = [own_threshold(a.memory, inputs[int(a.name.removeprefix("robot"))], percentile) for a in askers]
         memory_bytes = float(np.mean([a.memory.nbytes_held() for a in askers]))
         sent = float(np.mean([bandwidth[a.name]["bytes_per_s"] for a in askers])) if shared else 0.0
-        seen_match = match_memories(askers, queries.frames64)
-        unseen_match = match_memories(askers, unseen.frames64)
+        seen_match = match_memories(askers, queries.vectors)
+        unseen_match = match_memories(askers, unseen.vectors)
         by_rule = {}
         for rule in rules:
-            seen_ans = query_memories(askers, queries.frames64, rule, matched=seen_match)
-            unseen_ans = query_memories(askers, unseen.frames64, rule, matched=unseen_match)
+            seen_ans = query_memories(askers, queries.vectors, rule, matched=seen_match)
+            unseen_ans = query_memories(askers, unseen.vectors, rule, matched=unseen_match)
             m = memory_measures(askers, queries, places, answers=seen_ans, rule=rule)
             seen_odd = ~familiar(seen_ans.answer_sq, seen_ans.answer, limits)
             unseen_odd = ~familiar(unseen_ans.answer_sq, unseen_ans.answer, limits)

@@ -24,7 +24,7 @@ import numpy as np
 
 from common.errors import InputError
 from common.frames import FRAME_DIM
-from memory import NOISE_SOURCE
+from memory import NOISE_SOURCE, QueryVectors
 from sim.config import ALL_ROBOT_AREAS
 from sim.features import DEFAULT_FEATURE, dataset_features, get_feature
 from team.answers import DEFAULT_ANSWER, familiar, own_threshold
@@ -87,9 +87,10 @@ class QuerySet:
         else:  # the feature's vectors, from the cache beside the query dataset
             vectors = dataset_features(ds, self.feature, team)
             self.frames = np.concatenate([vectors[r][::stride] for r in team])
-        # The same values in float64, the precision memories match in, converted once per
-        # query set instead of once per memory per sample.
-        self.frames64 = self.frames.astype(np.float64)
+        # The same values in float64, the precision memories match in, converted, checked and
+        # their norms taken once per query set instead of once per memory per sample.
+        self.vectors = QueryVectors.of(self.frames, self.frames.shape[1])
+        self.frames64 = self.vectors.X
         self.poses = np.concatenate(poses)
         self.posed = bool(np.all(np.isfinite(self.poses)))  # an imported dataset has no poses
         self.robot = np.asarray(robots)
@@ -181,8 +182,8 @@ def _rms_by_area(sq: np.ndarray, areas: np.ndarray, names, dim: int = FRAME_DIM)
 def recognition(team: Team, queries: QuerySet, ans=None) -> dict:
     """Per living robot and for the team: the share of each area's queries recognised;
     per living robot, the RMS distance of each area's queries to its best nodes. ``ans``:
-    the living robots' answers (``team.query(queries.frames64)``), if already asked."""
-    ans = team.query(queries.frames64) if ans is None else ans
+    the living robots' answers (``team.query(queries.vectors)``), if already asked."""
+    ans = team.query(queries.vectors) if ans is None else ans
     hit = ans.source == queries.truth[:, None]
     out = {"robots": {name: _by_area(hit[:, j], queries.area, queries.areas) for j, name in enumerate(ans.robots)}}
     out["team"] = _by_area(ans.answering_source() == queries.truth, queries.area, queries.areas)
@@ -222,7 +223,7 @@ def memory_measures(askers, queries: QuerySet, places: NodePlaces, answers=None,
     answered through that area's robot). Under another rule than ``nearest``, ``answer``
     says the rule and the mean messages a query cost."""
     askers = list(askers)
-    ans = query_memories(askers, queries.frames64, rule) if answers is None else answers
+    ans = query_memories(askers, queries.vectors, rule) if answers is None else answers
     hit = ans.source == queries.truth[:, None]
     placed = np.zeros_like(hit)
     team_placed = np.zeros(len(hit), dtype=bool)
@@ -332,8 +333,8 @@ def familiarity_measures(team: Team, queries: QuerySet, unseen: QuerySet, inputs
     limits = thresholds(living, inputs, percentile)
     beyond = {r.name: float(np.mean(r.memory.match(inputs[r.id].astype(np.float64))[1] > limits[r.name]))
               for r in living if not r.blind}
-    seen_ans = team.query(queries.frames64) if answers is None else answers
-    unseen_ans = team.query(unseen.frames64)
+    seen_ans = team.query(queries.vectors) if answers is None else answers
+    unseen_ans = team.query(unseen.vectors)
     cut = [limits[name] for name in seen_ans.robots]
     seen_odd = ~familiar(seen_ans.answer_sq, seen_ans.answer, cut)
     unseen_odd = ~familiar(unseen_ans.answer_sq, unseen_ans.answer, cut)
@@ -367,7 +368,7 @@ class QueryTrace(TeamObserver):
 
     def after_round(self, team: Team) -> None:
         if team.round % self.every == 0 or team.round in self.event_rounds:
-            ans = team.query(self.queries.frames64)
+            ans = team.query(self.queries.vectors)
             self._last = (team.round, ans.robots, ans)
             self.trace.append({"round": team.round, **recognition(team, self.queries, ans)})
 

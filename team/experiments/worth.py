@@ -216,7 +216,7 @@ def expert_numbers(out: Path, results: dict, grid, training: dict, dirs, rng) ->
             qds = open_dataset(out / by_dataset[k]["queries"])
             query_sets[(k, n)] = QuerySet(qds, spec.team, spec.query_stride, training=training[k])
         qs = query_sets[(k, n)]
-        ans = open_run(out / "runs" / spec.name).team.query(qs.frames64)
+        ans = open_run(out / "runs" / spec.name).team.query(qs.vectors)
         who = ans.answering_robot()
         for area in qs.areas:
             mine = who[qs.area == area]
