@@ -60,7 +60,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-
 import bench_gng  # noqa: E402
 from common.errors import InputError  # noqa: E402
 from memory import GNGParams, QueryVectors  # noqa: E402
