@@ -15,6 +15,36 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
 # threads sums in another order, and the last bits differ).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+
+def _avx2_kernels() -> dict:
+    """The environment that makes numpy and OpenBLAS use the kernels of an AVX2 CPU on one with
+    AVX-512 too (empty where the CPU lacks AVX2 and FMA, or is not x86-64).
+
+    On an AVX-512 CPU, OpenBLAS's dynamic build picks other matrix-product kernels
+    (SkylakeX's) and numpy dispatches exp, log and power to AVX-512 versions: their last bits
+    differ from an AVX2 machine's, and every memory learned through them with them. The
+    suite's recorded digests (tests/test_defaults_identical.py) were taken on an AVX2
+    machine; with these two variables set before anything imports numpy, an AVX-512 machine
+    computes the same bits (all 312 digests held on an AMD EPYC with AVX-512 with them, 239
+    did not without). Like one BLAS thread, it is the suite's environment, not robot-team's.
+    """
+    import platform
+
+    if platform.machine() not in ("x86_64", "AMD64"):
+        return {}
+    try:
+        cpuinfo = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return {}
+    flags = next((line.split(":", 1)[1].split() for line in cpuinfo.splitlines() if line.startswith("flags")), [])
+    if not {"avx2", "fma"} <= set(flags):
+        return {}
+    return {"OPENBLAS_CORETYPE": "Haswell", "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"}
+
+
+for _name, _value in _avx2_kernels().items():
+    os.environ.setdefault(_name, _value)
+
 ROOT = Path(__file__).resolve().parent.parent
 
 # The files that take longest, longest first (measured with ``--durations=0``, summed per file;

@@ -34,12 +34,17 @@ without their run-dependent parts: ``timings.json`` and the ``timings`` of
 (the datasets' and the outputs' paths, named by their role), and the ``net`` section of a networked run's ``result.json`` (process ids,
 ports, latencies); of ``net`` only the memories and the rest of ``result.json`` are kept.
 
-The digests hold for this machine's renderer and BLAS (the recorded frames and the
-GEMV's summation order make the bits). Elsewhere the frames or a float32 GEMV may differ
-in their last bits, and every digest with them: the test then skips, saying which
-fingerprint differs (``FINGERPRINT``: the datasets' frame checksums and the digest of a
-GNG learned on a fixed synthetic stream), rather than fail on a machine it was not
-recorded on. In an environment of other numpy or matplotlib versions (within the ranges
+The digests hold for this machine's renderer and kernels (the recorded frames, the GEMV's
+summation order, the matrix products' and numpy's exp, log and power's last bits make the
+bits). Elsewhere the frames or a kernel may differ in their last bits, and every digest with
+them: the test then skips, saying which fingerprint differs (``FINGERPRINT``: the datasets'
+frame checksums, the digest of a GNG learned on a fixed synthetic stream and those of the
+kernels, ``kernels()``), rather than fail on a machine it was not recorded on. On a CPU with
+AVX-512 numpy and OpenBLAS choose other kernels than on the AVX2 machine the digests were
+recorded on (239 of the 312 differed on an AMD EPYC with AVX-512, and the GEMV's bits did
+not show it); the suite sets ``OPENBLAS_CORETYPE`` and ``NPY_DISABLE_CPU_FEATURES`` there
+(tests/conftest.py) so that it computes with the AVX2 kernels, and every digest holds. The
+kernels' digests were added to ``FINGERPRINT`` on that machine with those two variables set. In an environment of other numpy or matplotlib versions (within the ranges
 ``pyproject.toml`` states) the memories and tables are still compared, byte for byte; the
 numbers, report and figures only with the versions they were recorded with
 (``RECORDED_WITH``), since their last digits and pixels follow those libraries.
@@ -106,7 +111,20 @@ def fingerprint(ds: Path, qds: Path) -> dict:
     gng = GrowingNeuralGas(4800, ["robot1", "noise"], random_state=7)
     for x in stream:
         gng.partial_fit(x, "robot1")
-    return {"frames": frames, "gng": _sha(gng.weights_.tobytes() + gng.edges_.tobytes())}
+    return {"frames": frames, "gng": _sha(gng.weights_.tobytes() + gng.edges_.tobytes()), "kernels": kernels()}
+
+
+def kernels() -> dict:
+    """The bits of the kernels whose choice follows the CPU (a GEMV's did not: a float32 and
+    a float64 matrix product's and exp's, log's and power's did, between an AVX2 and an
+    AVX-512 machine)."""
+    rng = np.random.default_rng(12345)
+    a, b = rng.random((64, 4800)), rng.random((50, 4800))
+    x = rng.random(10_000) * 20 - 10
+    return {"dgemm": _sha((a @ b.T).tobytes()),
+            "sgemm": _sha((a.astype(np.float32) @ b.astype(np.float32).T).tobytes()),
+            "exp": _sha(np.exp(x).tobytes()), "log": _sha(np.log(np.abs(x) + 1e-3).tobytes()),
+            "pow": _sha((np.abs(x) ** 0.7).tobytes())}
 
 
 def default_outputs(ds: Path, qds: Path, work: Path) -> dict:
@@ -181,12 +199,24 @@ RECORDED_WITH = {"numpy": "2.4.6", "matplotlib": "3.11.2"}
 EXACT_ANYWHERE = (".npz", ".csv")
 
 
+def _differing(here: dict, recorded: dict) -> list:
+    """The parts of a fingerprint (``frames seed3_200``, ``kernels exp``, ``gng``) that differ."""
+    out = []
+    for part, value in recorded.items():
+        if isinstance(value, dict):
+            out += [f"{part} {key}" for key in value if here.get(part, {}).get(key) != value[key]]
+        elif here.get(part) != value:
+            out.append(part)
+    return out
+
+
 @pytest.fixture(scope="module")
 def outputs(small_dataset, query_dataset, tmp_path_factory):
     here = fingerprint(small_dataset.path, query_dataset.path)
     if here != FINGERPRINT:
-        pytest.skip(f"the digests were recorded with other frames or another GEMV's bits (fingerprint here "
-                    f"{here}, recorded {FINGERPRINT}): they hold on the machine they were recorded on")
+        differ = _differing(here, FINGERPRINT)
+        pytest.skip(f"the digests were recorded with other frames or kernels (here {', '.join(differ)} differ): "
+                    "they hold on a machine that computes the same bits")
     got = default_outputs(small_dataset.path, query_dataset.path, tmp_path_factory.mktemp("defaults"))
     assert sorted(got) == sorted(DIGESTS), sorted(set(got) ^ set(DIGESTS))
     return got
