@@ -8,7 +8,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .nearest import QueryVectors, check_finite
+from .nearest import checked_queries  # the queries check lives beside QueryVectors, which it passes through
 from .params import NOISE_SOURCE
 
 __all__ = ["PROVENANCE_TOLERANCE", "as_generator", "checked_input", "checked_own", "checked_provenance",
@@ -89,22 +89,3 @@ def checked_own(own: Any, sources: tuple) -> str:
     if not isinstance(own, str) or (own and (own not in sources or own == NOISE_SOURCE)):
         raise ValueError(f"own must be '' or a robot source among {sources}, got {own!r}")
     return own
-
-
-def checked_queries(X: Any, dim: int) -> np.ndarray | QueryVectors:
-    """X as a 2-D array of ``dim`` columns (one (dim,) vector: one row), of real numbers,
-    finite (ValueError naming the first bad row otherwise); :class:`QueryVectors`, already
-    checked, as they are (if they have ``dim`` columns)."""
-    if isinstance(X, QueryVectors):
-        if X.dim != dim:
-            raise ValueError(f"X has shape {X.X.shape}, expected (n, {dim}) or ({dim},)")
-        return X
-    X = np.asarray(X)
-    if X.dtype.kind not in "biuf":
-        raise ValueError(f"X must be real numbers, got dtype {X.dtype}")
-    if X.ndim == 1 and X.shape[0] == dim:
-        X = X[None, :]
-    if X.ndim != 2 or X.shape[1] != dim:
-        raise ValueError(f"X has shape {X.shape}, expected (n, {dim}) or ({dim},)")
-    check_finite(X)
-    return X

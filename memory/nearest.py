@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SAFETY", "QueryVectors", "check_finite", "exact_sq_distances", "float32_rank_bound", "nearest",
-           "rank_error_bound"]
+__all__ = ["SAFETY", "QueryVectors", "check_finite", "checked_queries", "exact_sq_distances",
+           "float32_rank_bound", "nearest", "rank_error_bound"]
 
 #: Factor on the proven error bound of a fast rank (room for the bound's own rounding).
 SAFETY = 2.0
@@ -55,8 +55,6 @@ class QueryVectors:
     def of(cls, X, dim: int) -> QueryVectors:
         """``X`` (n, dim) or (dim,), any real dtype, checked as every ``match`` checks it
         (ValueError naming the problem), in float64."""
-        from .checks import checked_queries
-
         X = np.ascontiguousarray(checked_queries(X, dim), dtype=np.float64)
         return cls(X, np.einsum("ij,ij->i", X, X))
 
@@ -77,6 +75,25 @@ def check_finite(X: np.ndarray) -> None:
         finite = np.isfinite(rows).all(axis=1)
         if not finite.all():
             raise ValueError(f"X contains NaN or inf (row {start + int(np.argmin(finite))})")
+
+
+def checked_queries(X, dim: int) -> np.ndarray | QueryVectors:
+    """X as a 2-D array of ``dim`` columns (one (dim,) vector: one row), of real numbers,
+    finite (ValueError naming the first bad row otherwise); :class:`QueryVectors`, already
+    checked, as they are (if they have ``dim`` columns)."""
+    if isinstance(X, QueryVectors):
+        if X.dim != dim:
+            raise ValueError(f"X has shape {X.X.shape}, expected (n, {dim}) or ({dim},)")
+        return X
+    X = np.asarray(X)
+    if X.dtype.kind not in "biuf":
+        raise ValueError(f"X must be real numbers, got dtype {X.dtype}")
+    if X.ndim == 1 and X.shape[0] == dim:
+        X = X[None, :]
+    if X.ndim != 2 or X.shape[1] != dim:
+        raise ValueError(f"X has shape {X.shape}, expected (n, {dim}) or ({dim},)")
+    check_finite(X)
+    return X
 
 
 def rank_error_bound(dim: int) -> float:
