@@ -189,7 +189,7 @@ def open_reader(path):
     f = open(path, "rb")
     try:
         reader = make_reader(f, validate_crcs=True)
-        footer = _footer(f)
+        footer = read_footer(f)
     except Exception as exc:  # mcap raises its own errors (InvalidMagic, EndOfFile...) for a non-MCAP file
         f.close()
         raise McapReadError(f"{path} is not a readable MCAP file ({type(exc).__name__}: {exc})") from None
@@ -207,7 +207,7 @@ def open_reader(path):
     return f, reader, summary
 
 
-def _footer(f):
+def read_footer(f):
     """The footer record of an open MCAP file, read by ``mcap``'s own record reader."""
     import io
 

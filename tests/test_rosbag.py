@@ -308,13 +308,15 @@ def _chunk_bodies(path):
 
 def _summary_span(path):
     """(start, stop) of an MCAP file's summary section (its channel and chunk index records):
-    from the footer's summary_start to the footer record, read with mcap's record reader."""
+    from the footer's summary_start to the footer record (the footer read as import reads it)."""
     from mcap.reader import FOOTER_SIZE
-    from mcap.stream_reader import MAGIC_SIZE, StreamReader
+    from mcap.stream_reader import MAGIC_SIZE
+
+    from sim.mcapio import read_footer
 
     with open(path, "rb") as f:
+        footer = read_footer(f)
         end = f.seek(-(FOOTER_SIZE + MAGIC_SIZE), 2)
-        footer = next(StreamReader(f, skip_magic=True).records)
     assert 0 < footer.summary_start < end
     return [(footer.summary_start, end)]
 
