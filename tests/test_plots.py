@@ -150,3 +150,31 @@ def test_band_label_names_method_and_small_n():
     text = P.band_label(P.share_band(np.array([[1.0, 2.0]] * 3 + [[40.0, 3.0]] * 3), rng=1))
     assert "percentile bootstrap" in text and "fewer than" not in text
     assert P.band_label(P.share_band(np.array([[1.0, 2.0]]))).startswith("mean over seeds (one seed")
+
+
+def test_the_command_line_loads_matplotlib_and_scipy_only_when_it_draws_or_fits():
+    """``robot-team --help``, a refusal, a sweep's worker: none pays for matplotlib's and
+    scipy's imports (about 2 s of CPU of a 3 s start here); the first figure loads pyplot on
+    the Agg backend, the first fit scipy.optimize, the first interval scipy.stats."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    code = ("import sys, team.cli, team.experiments.reproduce, team.experiments.compare\n"
+            "team.cli.build_parser()\n"
+            "heavy = lambda: sorted(m for m in ('matplotlib', 'matplotlib.pyplot', 'scipy.stats', 'scipy.optimize')"
+            " if m in sys.modules)\n"
+            "print(heavy())\n"
+            "from team.experiments import fits, plots, stats\n"
+            "print(plots.pyplot().get_backend().lower(), heavy())\n"
+            "fits.fit_curves([5, 15, 25, 35, 45, 55], [60, 50, 42, 37, 33, 31]); print(heavy())\n"
+            "stats.mean_ci([1.0, 2.0, 4.0]); print(heavy())\n")
+    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "MPLBACKEND": "svg"})
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.splitlines() == [
+        "[]",
+        "agg ['matplotlib', 'matplotlib.pyplot']",
+        "['matplotlib', 'matplotlib.pyplot', 'scipy.optimize']",
+        "['matplotlib', 'matplotlib.pyplot', 'scipy.optimize', 'scipy.stats']"], res.stdout

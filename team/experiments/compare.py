@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from team.experiments.plots import plt, save_atomic
+from team.experiments.plots import pyplot, save_atomic
 from team.experiments.report import jsonable
 from team.experiments.wording import LEVEL, and_list, fmt
 from team.experiments.reproduce import PAPER_PERIODS, PAPER_TEAMS, ensure_training_datasets, training_dirs
@@ -279,7 +279,7 @@ _PANELS = {"unseen_place": "unseen areas:\nplace recall@1 (%)", "team_place": "t
 
 def plot_compare(nb: dict, path: Path) -> str:
     teams = nb["teams"]
-    fig, axes = plt.subplots(len(_PANELS), len(teams), figsize=(3.3 * len(teams), 2.5 * len(_PANELS)),
+    fig, axes = pyplot().subplots(len(_PANELS), len(teams), figsize=(3.3 * len(teams), 2.5 * len(_PANELS)),
                              sharex=True, sharey="row", squeeze=False)
     for col, n in enumerate(teams):
         for row, key in enumerate(_PANELS):

@@ -53,7 +53,6 @@ import math
 import warnings
 
 import numpy as np
-from scipy.optimize import OptimizeWarning, curve_fit
 
 __all__ = [
     "MODELS",
@@ -208,6 +207,8 @@ def _fit_exp_family(model: str, x: np.ndarray, y: np.ndarray):
     best = (a0, b0)
     best_sse = _sse(y, f(u, a0, b0))
     method = f"{start_kind} only (nonlinear refinement failed)"
+    from scipy.optimize import OptimizeWarning, curve_fit  # on first use: 0.6 s of CPU a command without fits saves
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", OptimizeWarning)

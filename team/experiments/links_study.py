@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from team.experiments.compare import sample_interval
-from team.experiments.plots import plt, save_atomic
+from team.experiments.plots import pyplot, save_atomic
 from team.experiments.queries import QUERY_STRIDE, QuerySet
 from team.experiments.report import jsonable
 from team.experiments.wording import LEVEL, fmt, signed
@@ -303,7 +303,7 @@ _PANELS = {"share": "share %", "teammate": "teammate %", "unseen": "recognition 
 
 def plot_study(nb: dict, path: Path) -> str:
     axes_spec = (("range", "range R (m); right end: unlimited"), ("loss", "loss P"))
-    fig, axes = plt.subplots(len(_PANELS), 2, figsize=(10, 2.4 * len(_PANELS)), sharex="col", sharey="row",
+    fig, axes = pyplot().subplots(len(_PANELS), 2, figsize=(10, 2.4 * len(_PANELS)), sharex="col", sharey="row",
                              squeeze=False)
     finite = [r for r in nb["ranges"]]
     unlimited_x = (max(finite) * 1.4) if finite else 1.0

@@ -20,19 +20,28 @@ from __future__ import annotations
 
 import os
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from common.files import write_figure
+from team.experiments import fits as _fits
+from team.experiments import stats as _stats
 
-from common.files import write_figure  # noqa: E402
-from team.experiments import fits as _fits  # noqa: E402
-from team.experiments import stats as _stats  # noqa: E402
-
-__all__ = ["plot_share_vs_period", "share_band", "band_label", "dodge", "plot_fits", "plot_series", "save_atomic"]
+__all__ = ["plot_share_vs_period", "share_band", "band_label", "dodge", "plot_fits", "plot_series", "pyplot",
+           "save_atomic"]
 
 _DPI = 120
+
+
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend, imported on first use: a command that draws
+    nothing (``--help``, a refusal, a robot's process, a sweep's worker) does not pay for
+    matplotlib's import (about 0.7 s of CPU)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def save_atomic(fig, path) -> str:
@@ -42,7 +51,7 @@ def save_atomic(fig, path) -> str:
     try:
         write_figure(path, fig, dpi=_DPI, bbox_inches="tight")
     finally:
-        plt.close(fig)
+        pyplot().close(fig)
     return path
 
 
@@ -149,7 +158,7 @@ def plot_share_vs_period(
         intervals = share_band(share, level=level, method=method, bounds=bounds, rng=gen)
         prepared.append((str(label), periods, share, intervals))
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    fig, ax = pyplot().subplots(figsize=(7.5, 4.8))
     every = []
     for k, (label, periods, share, ivs) in enumerate(prepared):
         n_seeds = share.shape[0]
@@ -206,7 +215,7 @@ def plot_fits(x, y_mean, fits, path, title: str = "Fitted curves: share % vs sha
 
     lo, hi = float(np.min(x)), float(np.max(x))
     grid = np.linspace(lo, hi, 300) if hi > lo else np.array([lo])
-    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    fig, ax = pyplot().subplots(figsize=(7.5, 5.2))
     if samples is not None:
         samples = np.atleast_2d(np.asarray(samples, dtype=float))
         ax.plot(np.tile(x, samples.shape[0]), samples.ravel(), ls="none", marker=".", ms=5, color="0.45",
@@ -254,7 +263,7 @@ def plot_series(series, path, xlabel: str, ylabel: str, title: str) -> str:
     """
     if not series:
         raise ValueError("series is empty")
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    fig, ax = pyplot().subplots(figsize=(7.5, 4.5))
     for name, value in series.items():
         if isinstance(value, tuple) and len(value) == 2:
             xv = np.asarray(value[0], dtype=float)

@@ -28,7 +28,15 @@ import numbers
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy import stats as _sps
+
+
+def _sps():
+    """``scipy.stats``, imported on first use (about 0.7 s of CPU a command that computes no
+    interval does not pay)."""
+    from scipy import stats
+
+    return stats
+
 
 __all__ = [
     "spearman",
@@ -108,7 +116,7 @@ def spearman(x, y) -> tuple[float, float]:
         raise ValueError(f"need at least 2 points; got {x.size}")
     if np.ptp(x) == 0 or np.ptp(y) == 0:
         return float("nan"), float("nan")
-    res = _sps.spearmanr(x, y)
+    res = _sps().spearmanr(x, y)
     rho = float(np.clip(res.statistic, -1.0, 1.0))
     return rho, float(res.pvalue)
 
@@ -122,12 +130,12 @@ def mean_ci(values, level: float = 0.95) -> tuple[float, float, float]:
     if n == 1:
         return m, m, m
     se = float(v.std(ddof=1)) / math.sqrt(n)
-    h = float(_sps.t.ppf(0.5 + level / 2.0, n - 1)) * se
+    h = float(_sps().t.ppf(0.5 + level / 2.0, n - 1)) * se
     return m, m - h, m + h
 
 
 def _rank_rows(a: np.ndarray) -> np.ndarray:
-    return _sps.rankdata(a, axis=-1)
+    return _sps().rankdata(a, axis=-1)
 
 
 def _spearman_rows(x_rank: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -210,7 +218,7 @@ def bootstrap_spearman_ci(periods, share_by_seed, n_boot: int = 2000,
         return float("nan"), float("nan"), float("nan")
 
     n_seeds = s.shape[0]
-    p_rank = _sps.rankdata(p)
+    p_rank = _sps().rankdata(p)
     # same computation as the replicates (equals spearman(p, mean) up to
     # rounding), so a one-seed input gives lo == hi == rho_point exactly
     rho_point = float(_spearman_rows(p_rank, s.mean(axis=0)[None, :])[0])

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from team.experiments.plots import dodge, plot_share_vs_period, plt, save_atomic
+from team.experiments.plots import dodge, plot_share_vs_period, pyplot, save_atomic
 from team.experiments.sweep import curves
 from team.experiments.wording import MIN_SAMPLES
 
@@ -48,7 +48,7 @@ def _series(ax, cell_set, colour, label, k, count, style="-") -> list:
 def plot_worth(nb: dict, path: Path) -> str:
     sizes = list(nb["curves"]["unseen"])
     samples = nb.get("samples", nb["seeds"] * nb["datasets"])
-    fig, axes = plt.subplots(len(_ROWS), len(sizes), figsize=(3.2 * len(sizes), 2.5 * len(_ROWS)), sharex=True,
+    fig, axes = pyplot().subplots(len(_ROWS), len(sizes), figsize=(3.2 * len(sizes), 2.5 * len(_ROWS)), sharex=True,
                              sharey="row", squeeze=False)
     # The baselines' budgets in the legend (section 9's table has them by team size).
     budget = next(iter(nb.get("budgets", {}).values()), {})
@@ -101,7 +101,7 @@ def plot_worth(nb: dict, path: Path) -> str:
 
 def plot_matrix(matrix: dict, path: Path) -> str:
     periods = matrix["periods"]
-    fig, axes = plt.subplots(1, len(periods), figsize=(3.9 * len(periods), 4.2), squeeze=False, sharey=True)
+    fig, axes = pyplot().subplots(1, len(periods), figsize=(3.9 * len(periods), 4.2), squeeze=False, sharey=True)
     fig.subplots_adjust(left=0.07, right=0.86, top=0.84, bottom=0.24, wspace=0.08)
     image = None
     for col, (ax, p) in enumerate(zip(axes[0], periods)):
@@ -127,7 +127,7 @@ def plot_matrix(matrix: dict, path: Path) -> str:
 
 def plot_retention(deaths: list, path: Path) -> str:
     sizes = sorted({r["team_size"] for r in deaths})
-    fig, axes = plt.subplots(2, len(sizes), figsize=(4.2 * len(sizes), 6), sharex=True, squeeze=False)
+    fig, axes = pyplot().subplots(2, len(sizes), figsize=(4.2 * len(sizes), 6), sharex=True, squeeze=False)
     for col, n in enumerate(sizes):
         rows = [r for r in deaths if r["team_size"] == n]
         for k, r in enumerate(rows):
