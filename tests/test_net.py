@@ -182,10 +182,8 @@ def test_a_hung_robot_does_not_stall_the_team_beyond_the_lease(small_dataset, tm
 
 def test_an_impostor_fuzzing_the_keyframes_is_rejected_and_counted_and_gets_nothing_in(small_dataset, tmp_path,
                                                                                        capsys):
-    import os
     import re
     import secrets
-    import signal
     import subprocess
     import sys
     from tests.conftest import ROOT, popen_cli
@@ -222,7 +220,6 @@ def test_an_impostor_fuzzing_the_keyframes_is_rejected_and_counted_and_gets_noth
         assert now + 300 < rounds, f"the run was at round {now} of {rounds} when the fuzzers were done: make it longer"
         for _ in (2, 3):
             lines.wait(rf"robot [23] round {(now // 100 + 4) * 100}")
-        os.kill(proc.pid, signal.SIGUSR1)      # delivered: the rest of the run as fast as the robots can
         _finish(proc, lines)
         for f in fuzzers:
             f.stdin.close()

@@ -93,7 +93,6 @@ def test_under_tls_an_outsider_can_neither_connect_nor_read_a_keyframe(small_dat
         for p in (plain, with_ca, thief):
             p.stdin.close()
             assert p.wait(timeout=120) == 0
-        os.kill(proc.pid, signal.SIGUSR1)          # nothing more to watch: the rest as fast as the robots can
         _finish(proc, lines)
     finally:
         _end(*procs)
@@ -128,7 +127,6 @@ def test_a_teammates_certificate_cannot_publish_as_another_robot(small_dataset, 
         thief_lines.wait(r"outsider ready: routes to robots 1,2,3", timeout=260)   # past its own --timeout 240: its line says why
         thief_lines.wait(r"outsider done: .*", timeout=60)
         assert _round_of(lines, 1) < rounds - 300, "the thief came too late"
-        os.kill(proc.pid, signal.SIGUSR1)          # its puts were all made: the rest as fast as the robots can
         _finish(proc, lines)
         thief.stdin.close()
         assert thief.wait(timeout=60) == 0
@@ -198,7 +196,6 @@ def test_a_replay_of_an_earlier_run_is_rejected_and_counted_and_changes_nothing(
         rep.stdin.flush()
         rep_lines.wait(r"outsider done: .*", timeout=120)
         assert _round_of(lines, 1) < rounds - 500, "the replay came too late"
-        os.kill(proc.pid, signal.SIGUSR1)          # all of run A was put: the rest as fast as the robots can
         _finish(proc, lines)
         rep.stdin.close()
         assert rep.wait(timeout=60) == 0
