@@ -119,35 +119,6 @@ def test_kill_and_resume_a_robot_from_its_checkpoint(small_dataset, tmp_path):
     assert "events" not in result["config"]        # it came back: not a death of the config
 
 
-def test_sigusr1_to_net_ends_the_pacing_of_a_realtime_run(small_dataset, tmp_path):
-    """``kill -USR1`` net's pid: every robot stops ``--realtime``'s pacing at its next round and
-    says so; the run then finishes whole (paced to its end it would take 150 s: 3000 rounds at 20
-    per second)."""
-    import os
-    import signal
-    from tests.conftest import popen_cli
-    rounds = 3000
-    proc = popen_cli("net", small_dataset.path, "--team", "1,2", "--period", "5", "--seed", "3", "--rounds", rounds,
-                     "--loop", "--lockstep", "--realtime", "--fps", "20", "--out", tmp_path / "run", "--no-figures",
-                     "--timeout", "300", "--log-every", "10", "--quiet")   # no bar on the unread stderr
-    lines = _Lines(proc)
-    try:
-        lines.wait(r"robot 2 round 10")
-        os.kill(proc.pid, signal.SIGUSR1)
-        at = {int(m.group(1)): int(m.group(2)) for m in
-              (lines.wait(r"robot (\d) paces no more after round (\d+): as fast as it can") for _ in range(2))}
-    except BaseException:
-        proc.kill()
-        proc.wait()
-        raise
-    _finish(proc, lines)
-    assert set(at) == {1, 2} and all(10 <= r < rounds for r in at.values()), at
-    result = json.loads((tmp_path / "run" / "result.json").read_text())
-    for name, r in result["net"]["robots"].items():
-        assert r["rounds_completed"] == rounds and len(r["incarnations"]) == 1, name
-        assert r["messages_received"]["keyframe"] == rounds // 5 and r["messages_received"]["marker"] == rounds, name
-
-
 def test_a_hung_robot_does_not_stall_the_team_beyond_the_lease(small_dataset, tmp_path):
     import os
     import signal

@@ -338,9 +338,7 @@ def test_robots_with_different_keys_say_the_key_may_differ(small_dataset, tmp_pa
 
 def test_a_killed_robot_restarts_with_the_same_command(small_dataset, tmp_path, credentials):
     ports = {1: _free_port(), 2: _free_port()}
-    # 100 s at 200 rounds/s: far more than the two restarts take on a loaded machine (30 s was not); once
-    # robot 2 is back, SIGUSR1 ends both robots' pacing and the rest goes as fast as the two can
-    rounds = 20000
+    rounds = 20000    # 100 s at 200 rounds/s: far more than the two restarts take on a loaded machine (30 s was not)
     common = ["--period", "5", "--rounds", rounds, "--lockstep", "--realtime", "--fps", "200", "--checkpoint-every", 50]
     one = _robot(small_dataset, 1, ports, tmp_path / "r1", *common, tls=credentials)
     two = _robot(small_dataset, 2, ports, tmp_path / "r2", *common, tls=credentials)
@@ -363,17 +361,13 @@ def test_a_killed_robot_restarts_with_the_same_command(small_dataset, tmp_path, 
         joined = int(lines3.wait(r"robot 2 incarnation 1 resumed from its checkpoint of round 150, joining at round "
                                  r"(\d+)", timeout=180).group(1))
         lines1.wait(r"robot 1 sees robot 2 rejoin at round \d+", timeout=180)
-        for proc in (one, again):
-            os.kill(proc.pid, signal.SIGUSR1)
-        unpaced = [int(lines.wait(rf"robot {rid} paces no more after round (\d+): as fast as it can").group(1))
-                   for rid, lines in ((1, lines1), (2, lines3))]
         rest = lines3.rest(timeout=240)
         assert again.wait(timeout=60) == 0 and any(line.startswith("robot 2 done: ") for line in rest)
         lines1.rest(timeout=240)
         assert one.wait(timeout=60) == 0
     finally:
         _end(*procs)
-    assert joined > 160 and all(160 < r < rounds for r in unpaced), (joined, unpaced)
+    assert joined > 160
     report1 = json.loads((tmp_path / "r1" / "robot1.inc0.json").read_text())
     assert report1["state"] == "done" and report1["rejected"]["replay"] == 0, report1["rejected"]
     report2 = json.loads((tmp_path / "r2" / "robot2.inc1.json").read_text())

@@ -3,7 +3,6 @@ loopback, with real faults, gathered into a run directory like ``learn``'s)."""
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from pathlib import Path
@@ -61,8 +60,6 @@ def _robot_credentials(args):
 
 def cmd_robot(args) -> int:
     from team.net.robot import NetRobot, dataset_frames
-    asked = []   # SIGUSR1 while it loads: the robot, once made, stops pacing
-    signal.signal(signal.SIGUSR1, lambda signum, frame: asked.append(signum))
     key, creds = _robot_credentials(args)
     proto = "tcp" if creds is None else "tls"
     listen = _endpoints(args.listen, "--listen", proto, listen=True)
@@ -95,9 +92,6 @@ def cmd_robot(args) -> int:
                      frame_skip=args.frame_skip, hold_at=args.hold_at, start_timeout=args.start_timeout, tls=creds,
                      dataset=dataset, loop=args.loop, say=say, memory=memory_text(args), feature=args.feature,
                      viewer=viewer[0] if viewer else None, keyframe_encoding=args.keyframe_encoding)
-    signal.signal(signal.SIGUSR1, lambda signum, frame: robot.stop_pacing())   # kill -USR1: no more pacing
-    if asked:
-        robot.stop_pacing()
     if args.wait_go:                # net starts it ahead of its resume: everything is loaded; now the word
         say(f"robot {args.id} waiting")
         if sys.stdin.readline().strip() != "go":
@@ -173,12 +167,7 @@ def _run_net(args, config, ds, rounds, kills, resumes, out, checkpoint_every, fe
                             say=lambda line: print(line, flush=True), log_every=args.log_every,
                             progress=not args.quiet, memory=memory_text(args), feature=config.feature,
                             feed=feed, feed_every=args.foxglove_every, keyframe_encoding=config.keyframe_encoding)
-        # kill -USR1 net's pid: the robots stop --realtime's pacing and go as fast as they can.
-        previous = signal.signal(signal.SIGUSR1, lambda signum, frame: launcher.stop_pacing())
-        try:
-            launcher.run()
-        finally:
-            signal.signal(signal.SIGUSR1, previous)
+        launcher.run()
         result = gather(config, ds, args.loop, work, out, launcher, RunOptions(figures=not args.no_figures),
                         replace=args.force)
         seconds = time.perf_counter() - start
@@ -249,9 +238,7 @@ def _common(p):
     p.add_argument("--lockstep", action="store_true",
                    help="a round advances when every live robot has published the previous one "
                         "(with no fault: byte-identical memories to 'learn')")
-    p.add_argument("--realtime", action="store_true",
-                   help="free-running at the dataset's fps (default: as fast as it can); SIGUSR1 to the process "
-                        "ends the pacing")
+    p.add_argument("--realtime", action="store_true", help="free-running at the dataset's fps (default: as fast as it can)")
     p.add_argument("--fps", type=positive_number("--fps"), default=None,
                    help="with --realtime: rounds per second (default: the dataset's fps)")
     p.add_argument("--checkpoint-every", type=positive("--checkpoint-every"), default=100,

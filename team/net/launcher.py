@@ -473,16 +473,6 @@ class Launcher:
         self.events.append({"robot": source_name(st.id), "event": "resume not done", "asked": asked, "why": why})
         self._show(f"net: robot {st.id}'s resume at round {asked} was not done: {why}")
 
-    def stop_pacing(self) -> None:
-        """``--realtime`` no more: SIGUSR1 to every robot's process, running or loaded ahead
-        (each stops pacing from its next round and says so), and the incarnations started
-        after this without ``--realtime``. Signals only, so a signal handler may call it."""
-        self.realtime = False
-        for st in self.robots.values():
-            for inc in st.incarnations + ([st.spare] if st.spare else []):
-                if inc.proc.poll() is None:
-                    inc.proc.send_signal(signal.SIGUSR1)
-
     def stop_all(self) -> None:
         for st in self.robots.values():
             for inc in st.incarnations + ([st.spare] if st.spare else []):

@@ -45,9 +45,7 @@ back into it when its markers have caught up with this robot's round; both are r
 ``robot-team learn``'s, and no survivor waits for a dead robot longer than the lease.
 
 Free-running (the default): no barrier; each round's inbox is whatever keyframes have
-arrived (``--realtime``: at the dataset's fps). :meth:`NetRobot.stop_pacing` (a robot's
-process calls it on SIGUSR1) ends ``--realtime``'s pacing from the next round: from then on
-the robot goes as fast as it can (in lockstep, as fast as its team), and says so once.
+arrived (``--realtime``: at the dataset's fps).
 
 Checkpoints (every ``checkpoint_every`` rounds, and before round 0): the memory file, then
 ``robot<i>_checkpoint.json`` (the commit point, written atomically, naming the memory file
@@ -201,7 +199,6 @@ class NetRobot:
         self.listen, self.connect = tuple(listen), tuple(connect)
         self.viewer = viewer                     # net --foxglove's listening endpoint (it hears the keyframes)
         self.lockstep, self.realtime_fps = lockstep, realtime_fps
-        self._unpace = False                     # stop_pacing() asked: no more --realtime pacing
         self.checkpoint_every, self.incarnation = checkpoint_every, 0
         self.trace_every, self.hold_at, self.say = trace_every, hold_at, say
         self.start_timeout = start_timeout
@@ -831,19 +828,10 @@ class NetRobot:
             if self.next_round % self.checkpoint_every == 0:
                 self.write_checkpoint()
             self.say(f"robot {self.id} round {self.next_round}")
-            if self.realtime_fps and self._unpace:
-                self.realtime_fps = None
-                self.say(f"robot {self.id} paces no more after round {self.next_round}: as fast as it can")
             if self.realtime_fps:
                 lag = t0 + (t + 1 - first) / self.realtime_fps - time.monotonic()
                 if lag > 0:
                     time.sleep(lag)
-
-    def stop_pacing(self) -> None:
-        """End ``--realtime``'s pacing from the next round on (nothing without it): the robot
-        then goes as fast as it can, and says so once (``robot I paces no more after round
-        R``). Only sets a flag, so a signal handler may call it."""
-        self._unpace = True
 
     def _hold(self, t: int) -> None:
         if self.lockstep:   # what it sent in round t - 1 has arrived once each teammate has learned round t
