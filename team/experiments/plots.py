@@ -18,6 +18,7 @@ needed, and returns the path it wrote.
 
 from __future__ import annotations
 
+import functools
 import os
 
 import numpy as np
@@ -32,10 +33,12 @@ __all__ = ["plot_share_vs_period", "share_band", "band_label", "dodge", "plot_fi
 _DPI = 120
 
 
+@functools.cache
 def pyplot():
     """``matplotlib.pyplot`` on the Agg backend, imported on first use: a command that draws
     nothing (``--help``, a refusal, a robot's process, a sweep's worker) does not pay for
-    matplotlib's import (about 0.7 s of CPU)."""
+    matplotlib's import (about 0.7 s of CPU). The backend is chosen once, at that first use,
+    as importing this module chose it before."""
     import matplotlib
 
     matplotlib.use("Agg")
