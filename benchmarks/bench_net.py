@@ -46,6 +46,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from recorded import bench_dataset  # noqa: E402  (benchmarks/recorded.py, beside this script)
+from timing import best_time  # noqa: E402
 from team.net import wire  # noqa: E402
 from team.net.launcher import Launcher, make_key_file  # noqa: E402
 from team.sources import DatasetSource  # noqa: E402
@@ -78,17 +79,6 @@ def load() -> str:
     return "load average " + " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def _best_time(fn, n: int, repeats: int = 5) -> float:
-    """Seconds per call of ``fn``, the best of ``repeats`` batches of ``n`` calls."""
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = min(best, time.perf_counter() - start)
-    return best / n
-
-
 def message_costs(ds, team: tuple) -> dict:
     """Microseconds of one keyframe's and one marker's encoding and check, on a real frame
     (robot 1's first), with the team's sources; the HMAC alone over a keyframe's bytes."""
@@ -111,11 +101,11 @@ def message_costs(ds, team: tuple) -> dict:
 
     n = 2000
     return {"keyframe_bytes": len(kf_bytes),
-            "encode_keyframe": 1e6 * _best_time(lambda: wire.encode(kf, key), n),
-            "hmac_keyframe": 1e6 * _best_time(lambda: hmac.new(key, kf_bytes, hashlib.sha256).digest(), n),
-            "check_keyframe": 1e6 * _best_time(lambda: check(kf_key, kf_bytes), n),
-            "encode_marker": 1e6 * _best_time(lambda: wire.encode(mk, key), n),
-            "check_marker": 1e6 * _best_time(lambda: check(mk_key, mk_bytes), n)}
+            "encode_keyframe": 1e6 * best_time(lambda: wire.encode(kf, key), 5, n),
+            "hmac_keyframe": 1e6 * best_time(lambda: hmac.new(key, kf_bytes, hashlib.sha256).digest(), 5, n),
+            "check_keyframe": 1e6 * best_time(lambda: check(kf_key, kf_bytes), 5, n),
+            "encode_marker": 1e6 * best_time(lambda: wire.encode(mk, key), 5, n),
+            "check_marker": 1e6 * best_time(lambda: check(mk_key, mk_bytes), 5, n)}
 
 
 def net_run(ds, team: tuple, rounds: int, seed: int, tls: bool) -> dict:

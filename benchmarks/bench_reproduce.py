@@ -49,7 +49,6 @@ import argparse
 import json
 import os
 import resource
-import subprocess
 import sys
 import tempfile
 import time
@@ -61,6 +60,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_gng  # noqa: E402
+from timing import child_cpu_wall  # noqa: E402  (benchmarks/timing.py, beside this script)
 from common.errors import InputError  # noqa: E402
 from memory import GNGParams, QueryVectors  # noqa: E402
 from team.experiments import RunSpec, open_run  # noqa: E402
@@ -218,13 +218,10 @@ def measure_imports(repeats: int, module: str = "team.experiments.sweep") -> dic
     walls, cpus = [], []
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
     for _ in range(repeats):
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", f"import {module}"], check=True, env=env,
-                       cwd=Path(__file__).resolve().parent.parent)
-        walls.append(time.perf_counter() - t0)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpus.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+        cpu, wall = child_cpu_wall([sys.executable, "-c", f"import {module}"], check=True, env=env,
+                                   cwd=Path(__file__).resolve().parent.parent)
+        cpus.append(cpu)
+        walls.append(wall)
     return {"wall": min(walls), "cpu": min(cpus), "module": module, "load": load()}
 
 

@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
-import time
 from pathlib import Path
+
+from timing import child_cpu_wall  # benchmarks/timing.py, beside this script
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -42,15 +42,9 @@ COMMANDS = {
 
 def run_once(args: list, cwd: Path) -> tuple[float, float]:
     """(CPU s, wall s) of one fresh process running ``python ARGS`` in ``cwd``."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
     env = {**os.environ, "PYTHONPATH": str(cwd), "OPENBLAS_NUM_THREADS": "1"}
-    subprocess.run([sys.executable, *args], cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   timeout=300)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return cpu, wall
+    return child_cpu_wall([sys.executable, *args], cwd=cwd, env=env, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.DEVNULL, timeout=300)
 
 
 def main(argv=None) -> int:
