@@ -298,6 +298,40 @@ def _scheduler_and_worker(tmp):
     return address, sched, worker
 
 
+def test_a_finished_run_whose_worker_died_before_its_result_was_fetched_is_not_waited_for(tmp_path):
+    # What hung a sweep whose only worker was killed (seen once in the suite): a run finished on the
+    # worker, the sweep saw it done, the worker died before the result was fetched, and result()
+    # waited for the scheduler to run it again, for ever, with no worker left.
+    from distributed import Client, wait
+
+    from team.experiments.engine import fetch_result
+
+    address, sched, worker = _scheduler_and_worker(tmp_path)
+    client = None
+    try:
+        client = Client(address, timeout=DEADLINE)
+        client.wait_for_workers(1, timeout=DEADLINE)
+        kept, lost = client.submit(divmod, 7, 2, pure=False), client.submit(divmod, 9, 4, pure=False)
+        wait([kept, lost], timeout=DEADLINE)
+        assert fetch_result(kept, DEADLINE) == (3, 1)
+        failing = client.submit(divmod, 1, 0, pure=False)
+        wait([failing], timeout=DEADLINE)
+        with pytest.raises(ZeroDivisionError):  # a run's own error, raised
+            fetch_result(failing, DEADLINE)
+        worker.send_signal(signal.SIGKILL)
+        worker.wait(timeout=DEADLINE)
+        _until(lambda: not client.scheduler_info(n_workers=-1)["workers"], "the scheduler to drop its worker")
+        assert lost.status == "lost"   # what result() without a bound waits on: the scheduler to run it again
+        assert fetch_result(lost, 3.0) is None          # lost with its worker: no worker will bring it back
+    finally:
+        if client is not None:
+            client.close(timeout=5)
+        for p in (worker, sched):
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=30)
+
+
 @pytest.mark.parametrize("kill", ["every worker", "the scheduler"])
 def test_a_sweep_whose_cluster_is_gone_stops_with_one_line_saying_how_to_resume(small_dataset, tmp_path, kill):
     from distributed import Client

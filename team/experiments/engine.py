@@ -67,6 +67,7 @@ ENGINES = ("local", "dask")
 WORKER_WAIT = 300.0  # seconds a scheduler may take to get its first worker
 NO_WORKER_WAIT = 300.0  # seconds a running sweep waits with no worker before it stops (robot-team.no-worker-timeout)
 POLL = 2.0  # seconds between looks at the cluster while no run finishes
+GATHER_WAIT = 30.0  # seconds to fetch a finished run's result before taking it for lost with its worker
 CLOSE_WAIT = 10.0  # seconds the client's closing may take
 QUIET_LOGGERS = ("distributed", "distributed.client", "distributed.worker", "distributed.scheduler",
                  "distributed.nanny", "distributed.core")
@@ -334,6 +335,7 @@ class DaskEngine:
                 except CancelledError:        # every run cancelled at once: the client lost its scheduler
                     raise EngineError(f"the dask scheduler at {where} stopped (its runs were cancelled): "
                                       f"{resume}") from None
+                gathered = False
                 for fut in done:
                     spec = pending.pop(fut)
                     if fut.status == "cancelled" or (fut.status == "error" and isinstance(fut.exception(),
@@ -345,11 +347,16 @@ class DaskEngine:
                             self._scatter(datasets[path], shas[path])
                         submit(spec)
                         continue
-                    result, files = fut.result()  # a run's own error is raised here, with its traceback
+                    fetched = fetch_result(fut, GATHER_WAIT)  # a run's own error is raised here, with its traceback
+                    if fetched is None:  # its data went with its worker: the scheduler runs it again
+                        pending[fut] = spec
+                        continue
+                    result, files = fetched
                     write_run(out / "runs" / spec.name, files)
                     results[spec.name] = result
                     bar.update(1)
-                if done:
+                    gathered = True
+                if gathered:
                     alone_since = None
                     continue
                 workers = self._workers(where, resume)
@@ -378,6 +385,18 @@ class DaskEngine:
     def _scatter(self, ds, sha: str) -> None:
         if sha not in self._blobs:
             [self._blobs[sha]] = self.client.scatter([dataset_files(ds)], broadcast=True, hash=False)
+
+
+def fetch_result(fut, timeout: float):
+    """The value of ``fut``, a run that finished on a worker, or None if it cannot be fetched
+    within ``timeout`` seconds: its worker died after the run finished and before its result
+    was fetched, and the scheduler has to run it again (``result()`` without a bound would
+    wait for that for ever when no worker is left, and the sweep would never see it has
+    none). A run's own error is raised, with its traceback."""
+    try:
+        return fut.result(timeout=timeout)
+    except TimeoutError:
+        return None
 
 
 def no_worker_wait() -> float:
