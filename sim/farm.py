@@ -23,13 +23,14 @@ import queue as queue_mod
 import signal
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 
 from common.errors import raise_worker_failure, worker_failure
 from sim.config import SimConfig
 
-__all__ = ["RenderFarm", "Tick", "split_robots", "start_processes", "default_render_jobs"]
+__all__ = ["RenderFarm", "Tick", "split_robots", "start_processes", "ctrl_c_held", "default_render_jobs"]
 
 #: Seconds the parent waits on a process's queue before it checks that the process lives.
 _POLL_S = 2.0
@@ -51,25 +52,47 @@ def split_robots(robots, jobs: int) -> list[tuple]:
     return [tuple(robots[i::jobs]) for i in range(jobs) if robots[i::jobs]]
 
 
+@contextmanager
+def ctrl_c_held():
+    """A block (the spawning of processes) with Ctrl-C blocked in the calling thread: a
+    process started in it inherits Ctrl-C blocked (through fork and exec alike), so a Ctrl-C to
+    the process group while it boots cannot print its traceback (once it runs it ignores
+    Ctrl-C itself); in this process one pressed meanwhile waits and arrives when the block
+    ends, to the handler then in place. (Ignoring it for the block instead, which a child
+    inherits too, would lose it: a Ctrl-C in those milliseconds did nothing.) Another thread
+    of this process may still take it: the caller's handler, which Python runs in the main
+    thread, must only note it. Nothing is held outside the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 def start_processes(procs) -> None:
-    """Start ``procs`` with Ctrl-C ignored, so that one pressed while a process boots (before
-    it ignores Ctrl-C itself) cannot print its traceback; the parent stops them. A SIGTERM that
-    arrives meanwhile is held until every process has its start-up data (cut short, a spawned
-    child would print an EOFError's traceback) and then delivered to the parent as it came."""
+    """Start ``procs`` with Ctrl-C held back (:func:`ctrl_c_held`), so that one pressed while
+    a process boots (before it ignores Ctrl-C itself) cannot print its traceback; the parent
+    stops them. A Ctrl-C or SIGTERM that arrives meanwhile is held until every process has its
+    start-up data (cut short, a spawned child would print an EOFError's traceback) and then
+    delivered to the parent as it came."""
     main = threading.current_thread() is threading.main_thread()
     held = []
     if main:
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
         previous_term = signal.signal(signal.SIGTERM, lambda signum, frame: held.append(signum))
     try:
-        for p in procs:
-            p.start()
+        with ctrl_c_held():
+            for p in procs:
+                p.start()
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
             signal.signal(signal.SIGTERM, previous_term)
-            if held:
-                signal.raise_signal(signal.SIGTERM)
+            for signum in held:
+                signal.raise_signal(signum)
 
 
 def default_render_jobs(n_robots: int) -> int:

@@ -113,7 +113,7 @@ def place_robot(sim, rid, x, y, yaw):
     mujoco.mj_forward(sim.model, sim.data)
 
 
-def _ctrl_c_as_a_terminal_gives_it():
+def ctrl_c_as_a_terminal_gives_it():
     # A test runner started in the background of a script inherits SIGINT ignored, and
     # so would every program it starts: give the program Ctrl-C as a terminal would.
     signal.signal(signal.SIGINT, signal.SIG_DFL)
@@ -124,7 +124,7 @@ def popen_cli(*args, **kwargs):
     Ctrl-C at its default, whatever the test runner inherited."""
     return subprocess.Popen([sys.executable, "-m", "team", *map(str, args)], cwd=kwargs.pop("cwd", ROOT),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            preexec_fn=_ctrl_c_as_a_terminal_gives_it, **kwargs)
+                            preexec_fn=ctrl_c_as_a_terminal_gives_it, **kwargs)
 
 
 def _shared_dataset(tmp_path_factory, name: str, config, previews: bool = True):

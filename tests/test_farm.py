@@ -1,6 +1,11 @@
 """The render farm: the campus rendered by several processes gives the recorded frames."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
+from conftest import ROOT, ctrl_c_as_a_terminal_gives_it
 
 from sim.config import SimConfig
 from sim.farm import RenderFarm, split_robots
@@ -73,3 +78,41 @@ def test_a_farm_renders_a_campus_of_more_areas_as_one_process_does():
         assert set(tick.frames) == {6, 7, 9}
         for r in want:
             np.testing.assert_array_equal(tick.frames[r], want[r])
+
+
+_CTRL_C_WHILE_STARTING = r"""
+import multiprocessing as mp, os, signal, sys
+from sim.farm import start_processes
+
+def child(q):  # what the child starts with, and what it does once it runs (as the farm's do)
+    blocked = signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set())
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    q.put(blocked)
+
+class Pressed(mp.get_context("spawn").Process):
+    def start(self):  # Ctrl-C pressed while the processes are being started
+        os.kill(os.getpid(), signal.SIGINT)
+        super().start()
+
+if __name__ == "__main__":
+    q = mp.get_context("spawn").Queue()
+    p = Pressed(target=child, args=(q,))
+    try:
+        start_processes([p])
+        print("lost", flush=True)
+    except KeyboardInterrupt:
+        print("interrupted", flush=True)
+    print("child blocked" if q.get(timeout=60) else "child open", flush=True)
+    p.join(60)
+    print("exit", p.exitcode)
+"""
+
+
+def test_ctrl_c_while_processes_start_is_delivered_once_they_are_up_and_the_children_cannot_take_it(tmp_path):
+    # It was ignored while they started: a Ctrl-C just after `dataset` drew its first bar did nothing.
+    script = tmp_path / "ctrl_c.py"
+    script.write_text(_CTRL_C_WHILE_STARTING)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}, preexec_fn=ctrl_c_as_a_terminal_gives_it)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[:3] == ["interrupted", "child blocked", "exit 0"], done.stdout + done.stderr

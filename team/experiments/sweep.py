@@ -43,6 +43,7 @@ from common.errors import InputError
 from common.files import STAGED, check_output_dir, process_alive, remove_staging, write_csv, write_json
 from memory import GNGParams
 from sim.dataset import open_dataset
+from sim.farm import ctrl_c_held
 from sim.features import DEFAULT_FEATURE
 from team.experiments.queries import QUERY_EVERY, QUERY_STRIDE, QuerySet
 from team.experiments.runner import RESULT_FORMAT_VERSION, RunCache, RunOptions, dataset_record, lone_key, run_team
@@ -450,17 +451,14 @@ class _NotedSignals:
             signal.signal(s, handler if handler is not None else signal.SIG_DFL)
 
     @contextmanager
-    def ignoring_ctrl_c(self):
-        """A block (the workers' spawning) with Ctrl-C ignored, not noted: an ignored
-        signal stays ignored through exec, a handler does not."""
+    def holding_ctrl_c(self):
+        """A block (the workers' spawning) with Ctrl-C held back (:func:`sim.farm.ctrl_c_held`):
+        the workers start with it blocked, and one pressed meanwhile is noted as the block ends."""
         if signal.SIGINT not in self._previous:
             yield
             return
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        try:
+        with ctrl_c_held():
             yield
-        finally:
-            signal.signal(signal.SIGINT, self._note)
 
 
 def _alive(processes) -> dict:
@@ -523,11 +521,11 @@ class RunPool:
             self.close()
 
     def _start(self) -> ProcessPoolExecutor:
-        # The workers start with Ctrl-C ignored (an ignored signal stays ignored through exec;
-        # a blocked one does not stay blocked), so a Ctrl-C to the process group while one is
-        # still starting cannot kill it half-way through Python's start-up. The main process
-        # ignores Ctrl-C only while it spawns them (they are spawned when the first runs are
-        # submitted, in call): a Ctrl-C in those milliseconds is lost, a SIGTERM is noted.
+        # The workers start with Ctrl-C blocked (a blocked signal stays blocked through fork and
+        # exec), so a Ctrl-C to the process group while one is still starting cannot kill it
+        # half-way through Python's start-up; the initializer then ignores it. The main process
+        # blocks Ctrl-C only while it spawns them (they are spawned when the first runs are
+        # submitted, in call): a Ctrl-C in those milliseconds is noted when they are up.
         if self._pool is None:
             self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=mp.get_context("spawn"),
                                              initializer=_die_with_parent, initargs=(os.getpid(),))
@@ -556,7 +554,7 @@ class RunPool:
         with _NotedSignals(wake) as noted:
             try:
                 pending = {}
-                with noted.ignoring_ctrl_c():  # SIGTERM is noted meanwhile; the workers spawn here
+                with noted.holding_ctrl_c():  # the workers spawn here
                     pool = self._start()
                     for fn, args, key in calls:
                         pending[pool.submit(fn, *args)] = key
