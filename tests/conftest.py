@@ -64,6 +64,39 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file's own order kept
 
 
+def pytest_addoption(parser):
+    parser.addoption("--cpu-times", metavar="FILE", default=None,
+                     help="append each test's CPU and wall seconds (setup, call and teardown; this process and "
+                          "the children it waited for) to FILE, one JSON line per test: "
+                          "benchmarks/suite_cpu.py FILE sums them per file")
+
+
+def _cpu_seconds() -> tuple[float, float]:
+    import resource
+
+    mine, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return mine.ru_utime + mine.ru_stime, children.ru_utime + children.ru_stime
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    path = item.config.getoption("--cpu-times")
+    if not path:
+        yield
+        return
+    import json
+    import time
+
+    (mine, children), start = _cpu_seconds(), time.perf_counter()
+    yield
+    (mine2, children2), wall = _cpu_seconds(), time.perf_counter() - start
+    line = json.dumps({"test": item.nodeid, "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"),
+                       "self": round(mine2 - mine, 3), "children": round(children2 - children, 3),
+                       "wall": round(wall, 3)})
+    with open(path, "a") as f:  # one short append per test: the workers' lines do not interleave
+        f.write(line + "\n")
+
+
 def run_cli(*args, timeout=600, **kwargs):
     """Run ``python -m team ARGS`` in a fresh process; returns the CompletedProcess."""
     return subprocess.run([sys.executable, "-m", "team", *map(str, args)], cwd=kwargs.pop("cwd", ROOT),
