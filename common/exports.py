@@ -1,10 +1,11 @@
 """A package's public names, imported when first used (PEP 562).
 
-``team`` and ``team.experiments`` export their public names from their ``__init__`` but
-import a module only when one of its names is first asked for: ``python -m team`` loads the
-package before the command line sets its signal handlers (a Ctrl-C in that window must
-still be one line), and a sweep's worker that needs one module does not pay for dask,
-matplotlib and scipy. ``sim`` and ``memory`` import theirs at once.
+``sim``, ``team`` and ``team.experiments`` export their public names from their ``__init__``
+but import a module only when one of its names is first asked for: ``python -m team`` loads
+the package before the command line sets its signal handlers (a Ctrl-C in that window must
+still be one line), a sweep's worker that needs one module does not pay for dask,
+matplotlib and scipy, and a robot's process that reads a dataset does not load the footage
+importer and the MCAP export. ``memory`` imports its own at once.
 """
 
 import importlib

@@ -5,55 +5,33 @@ datasets recorded by seed (``sim.dataset``), the features a memory learns from a
 as MCAP files (``sim.export``) and ROS 2 bags (``sim.rosbag``). Knows nothing of memories or
 teams.
 
-The public names are imported here::
+The public names are exported here::
 
     import sim
     path = sim.record(sim.SimConfig(seed=0, frames=300, robots=(1, 2, 3)), "dataset")
     dataset = sim.open_dataset(path)
     frames = dataset.load(1)["frames"]      # uint8 (300, 60, 80)
 
-``export_bag`` (rosbags, which loads part of scipy) is imported on first use.
+Each module is imported when one of its names is first used (:mod:`common.exports`): a
+sweep's worker, which reads datasets, loads neither the footage importer nor the MCAP export,
+and a robot's process not the importer.
 """
 
-from .areas import AreaSpec, area_specs
-from .config import CameraConfig, ConfigError, PatrolConfig, SimConfig
-from .dataset import Dataset, DatasetError, open_dataset, record, verify
-from .export import export_dataset
-from .features import DEFAULT_FEATURE, FEATURES, Feature, FeatureError, dataset_features, get_feature
-from .importer import import_dataset
-from .simulation import CampusSim, Frame, preprocess, to_float
+from common.exports import lazy_exports
 
-__all__ = [
-    "AreaSpec",
-    "CameraConfig",
-    "CampusSim",
-    "ConfigError",
-    "DEFAULT_FEATURE",
-    "Dataset",
-    "DatasetError",
-    "FEATURES",
-    "Feature",
-    "FeatureError",
-    "Frame",
-    "PatrolConfig",
-    "SimConfig",
-    "area_specs",
-    "dataset_features",
-    "export_bag",
-    "export_dataset",
-    "get_feature",
-    "import_dataset",
-    "open_dataset",
-    "preprocess",
-    "record",
-    "to_float",
-    "verify",
-]
+_EXPORTS = {
+    "AreaSpec": "areas", "area_specs": "areas",
+    "CameraConfig": "config", "ConfigError": "config", "PatrolConfig": "config", "SimConfig": "config",
+    "Dataset": "dataset", "DatasetError": "dataset", "open_dataset": "dataset", "record": "dataset",
+    "verify": "dataset",
+    "export_dataset": "export",
+    "DEFAULT_FEATURE": "features", "FEATURES": "features", "Feature": "features", "FeatureError": "features",
+    "dataset_features": "features", "get_feature": "features",
+    "import_dataset": "importer",
+    "export_bag": "rosbag",
+    "CampusSim": "simulation", "Frame": "simulation", "preprocess": "simulation", "to_float": "simulation",
+}
 
+__all__ = sorted(_EXPORTS)
 
-def __getattr__(name):
-    if name == "export_bag":
-        from .rosbag import export_bag
-
-        return export_bag
-    raise AttributeError(f"module 'sim' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

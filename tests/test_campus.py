@@ -141,6 +141,27 @@ def test_each_camera_draws_only_its_own_area_and_robot():
         np.testing.assert_array_equal(campus.to_world(spec.name, [[0.0, 0.0]])[0], spec.origin)
 
 
+def test_reading_a_dataset_loads_neither_the_importer_nor_the_export_and_sim_exports_every_name():
+    import subprocess
+    import sys
+
+    import sim
+
+    code = ("import sys, sim.dataset, team.experiments.sweep; "
+            "bad = [m for m in ('sim.importer', 'sim.export', 'sim.rosbag', 'mujoco') if m in sys.modules]; "
+            "import team.commands.net; bad += [m for m in ('sim.importer', 'sim.rosbag') if m in sys.modules]; "
+            "assert not bad, bad")
+    from conftest import ROOT
+
+    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert dir(sim) == sorted(sim.__all__)
+    for name in sim.__all__:  # each exported name is there, a sim module's own
+        value = getattr(sim, name)
+        assert getattr(value, "__module__", "sim.").startswith("sim."), name
+    from sim import SimConfig, open_dataset  # noqa: F401  (a from-import of a lazy name)
+
+
 def test_config_validation_does_not_load_the_simulator():
     import subprocess
     import sys
