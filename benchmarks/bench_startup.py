@@ -10,7 +10,8 @@ each in turn, so that the machine's swings fall on all alike), the best of each 
 * ``python -c pass`` and ``python -c "import numpy"``: the floor and the baseline;
 * ``python -m team --help``: the whole command line (every command's parser);
 * ``python -m team verify MISSING``: a refusal (its one line, exit 2), as the suite's
-  bad-input subprocesses and a user's slip run;
+  bad-input subprocesses and a user's slip run; ``python -m team learn MISSING`` the same
+  for a command that runs a team (it loads the team and the runs' modules);
 * ``python -m team.commands.net --help``: what ``net`` starts for each robot.
 
 ``--against DIR``: the same commands run in another checkout too (for example the commit
@@ -36,6 +37,8 @@ COMMANDS = {
     "import numpy": ["-c", "import numpy"],
     "robot-team --help": ["-m", "team", "--help"],
     "robot-team verify MISSING (a refusal)": ["-m", "team", "verify", "/nonexistent/robot-team-bench"],
+    "robot-team learn MISSING (a refusal)": ["-m", "team", "learn", "/nonexistent/robot-team-bench", "--out",
+                                             "/nonexistent/robot-team-bench-run"],
     "a robot's process (--help)": ["-m", "team.commands.net", "--help"],
 }
 

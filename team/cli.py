@@ -1,6 +1,9 @@
 """``robot-team``: the command line of the project (also ``python -m team``).
 
-On top of everything: it imports each command module, and nothing imports it. Bad input
+On top of everything: nothing imports it. A command loads only its own module of
+:mod:`team.commands` (and what that needs): ``robot-team dataset`` does not pay for the team,
+the sweeps and the report; ``--help``, a mistyped command or none load every module to list
+them. Bad input
 (the project's own :class:`common.errors.InputError`, or an ``OSError`` on a path the
 user gave) is printed as one line naming the problem and the fix, exit 2; anything else
 is a bug and shows its traceback, exit 1. Ctrl-C (or SIGTERM) is one line and exit 130,
@@ -51,7 +54,19 @@ from pathlib import Path  # noqa: E402
 
 from common.console import guard_stdout  # noqa: E402
 from common.errors import InputError  # noqa: E402
-from team.commands import data, experiments, learn, links, net, query  # noqa: E402
+
+#: The command modules of team.commands, in the order ``--help`` lists their commands.
+COMMAND_MODULES = ("data", "learn", "experiments", "query", "links", "net")
+#: Each command and the module that defines it (a test checks it against the modules).
+COMMANDS = {
+    "dataset": "data", "verify": "data", "import": "data", "export": "data",
+    "learn": "learn", "live": "learn", "rerun": "learn",
+    "sweep": "experiments", "reproduce": "experiments", "strategies": "experiments", "memories": "experiments",
+    "demo": "experiments",
+    "query": "query",
+    "links": "links",
+    "robot": "net", "net": "net", "certs": "net",
+}
 
 
 POSITIONAL = ("dataset", "dir", "source", "run_dir", "run", "query")  # path arguments given without a flag
@@ -64,17 +79,17 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message} (see '{self.prog} --help')\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every command, or of ``command``'s module only (its commands parse
+    exactly as in the whole parser: same options, help and errors)."""
+    import importlib
+
     parser = OneLineParser(prog="robot-team", description=(
         "A team of simulated wheeled robots building and sharing Growing Neural Gas visual memories "
         "(Grech et al., Robot Teams: Sharing Visual Memories)."))
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
-    data.add_commands(sub)
-    learn.add_commands(sub)
-    experiments.add_commands(sub)
-    query.add_commands(sub)
-    links.add_commands(sub)
-    net.add_commands(sub)
+    for name in (COMMAND_MODULES if command not in COMMANDS else (COMMANDS[command],)):
+        importlib.import_module(f"team.commands.{name}").add_commands(sub)
     return parser
 
 
@@ -100,7 +115,8 @@ def _on_user_path(exc: OSError, args) -> bool:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
 
     def terminate(signum, frame):  # SIGTERM stops like Ctrl-C: outputs are whole or absent

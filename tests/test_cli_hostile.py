@@ -426,6 +426,33 @@ def test_a_bug_shows_its_traceback_and_bad_input_one_line(small_dataset, tmp_pat
         cli.main(argv)
 
 
+def test_a_command_builds_only_its_own_module_and_parses_as_the_whole_parser_does():
+    import argparse
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    from team import cli as team_cli
+
+    def commands(parser):
+        (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        return sub.choices
+
+    whole = commands(team_cli.build_parser())
+    assert set(whole) == set(team_cli.COMMANDS)
+    for name, module in team_cli.COMMANDS.items():
+        own = commands(team_cli.build_parser(name))
+        assert {c for c, m in team_cli.COMMANDS.items() if m == module} == set(own), name
+        assert own[name].format_help() == whole[name].format_help(), name  # every option, default and help
+    # what `robot-team dataset` loads: not the team, the runs, the sweeps or the report
+    code = ("import sys, team.cli; team.cli.build_parser('dataset'); "
+            "print(sorted(m for m in ('team.team', 'team.view', 'team.experiments.runner', 'team.experiments.sweep', "
+            "'team.experiments.report', 'team.commands.learn', 'team.commands.experiments') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "[]", done.stdout + done.stderr
+
+
 def test_every_command_has_a_help_that_prints():
     # argparse formats help strings with %: a stray one breaks --help of every command.
     import argparse

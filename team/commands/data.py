@@ -10,7 +10,6 @@ import numpy as np
 from common.errors import InputError
 from sim.config import CameraConfig, SimConfig, parse_size
 from sim.dataset import record, verify
-from team.view import LAYOUT_FILE
 from team.commands.options import add_quiet, areas_option, finite, id_list, positive, positive_number, whole
 
 
@@ -107,6 +106,7 @@ def cmd_export(args) -> int:
 
     from sim.rosbag import iso, parse_start_time
     from team.experiments.export import export, export_ros2
+    from team.view import LAYOUT_FILE
 
     profile = export_profile(args)
     start_ns = parse_start_time(args.start_time) if args.start_time is not None else None

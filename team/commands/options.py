@@ -10,7 +10,6 @@ from memory import MEMORY_MODELS, GNGParams, MemorySpec
 from sim.features import DEFAULT_FEATURE, FEATURES, get_feature
 from team.answers import ANSWER_RULES, DEFAULT_ANSWER, DEFAULT_PERCENTILE, check_percentile, parse_answer
 from team.messages import DEFAULT_ENCODING, KEYFRAME_ENCODINGS
-from team.team import TeamConfigError, team_memory
 
 
 def whole(name, minimum=None):
@@ -159,6 +158,8 @@ def add_memory_options(p):
 def memory_of(args) -> dict:
     """The --memory, --max-nodes, --frame-skip and --feature options as config settings
     (``gng``, ``memory``, ``feature``)."""
+    from team.team import TeamConfigError, team_memory  # the team is imported by the commands that run one
+
     gng, memory = team_memory(getattr(args, "memory", None), getattr(args, "frame_skip", False),
                               getattr(args, "max_nodes", None))
     feature = getattr(args, "feature", DEFAULT_FEATURE)
@@ -173,6 +174,8 @@ def memory_of(args) -> dict:
 def memory_text(args) -> str:
     """--memory and --max-nodes as one canonical spec (``NAME[:key=value,...]``), without
     --frame-skip (a sweep's run spec keeps that apart); "" for the paper's GNG."""
+    from team.team import team_memory
+
     gng, memory = team_memory(getattr(args, "memory", None), False, getattr(args, "max_nodes", None))
     if memory is not None:
         return memory.text()
