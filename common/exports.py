@@ -4,8 +4,8 @@
 but import a module only when one of its names is first asked for: ``python -m team`` loads
 the package before the command line sets its signal handlers (a Ctrl-C in that window must
 still be one line), a sweep's worker that needs one module does not pay for dask,
-matplotlib and scipy, and a robot's process that reads a dataset does not load the footage
-importer and the MCAP export. ``memory`` imports its own at once.
+matplotlib and scipy nor for the footage importer and the MCAP export, and a robot's process
+not for the importer. ``memory`` imports its own at once.
 """
 
 import importlib
