@@ -332,6 +332,46 @@ def test_a_finished_run_whose_worker_died_before_its_result_was_fetched_is_not_w
             p.wait(timeout=30)
 
 
+def test_a_cut_short_fetch_leaves_no_never_retrieved_line_behind():
+    # Seen once after the fix above: the sweep's one line, then asyncio's "Task exception was never
+    # retrieved" for distributed's AllExit (the gather's waiting tasks, orphaned by the bound).
+    import asyncio
+    import gc
+    import logging
+
+    from distributed.client import AllExit
+
+    from team.experiments.engine import fetch_result
+
+    class Unfetchable:  # a finished run whose result cannot be fetched in time, as a lost one
+        def result(self, timeout):
+            raise TimeoutError
+
+    seen = []
+
+    class Seen(logging.Handler):
+        def emit(self, record):
+            seen.append((record.getMessage().splitlines()[0], type(record.exc_info[1]).__name__))
+
+    async def orphans():
+        async def ends(exc):
+            raise exc
+        for exc in (AllExit(), ValueError("kept")):
+            asyncio.ensure_future(ends(exc))
+        await asyncio.sleep(0)
+
+    log = logging.getLogger("asyncio")
+    handler = Seen()
+    log.addHandler(handler)
+    try:
+        assert fetch_result(Unfetchable(), 0.1) is None        # installs the filter
+        asyncio.run(orphans())
+        gc.collect()
+    finally:
+        log.removeHandler(handler)
+    assert seen == [("Task exception was never retrieved", "ValueError")], seen
+
+
 @pytest.mark.parametrize("kill", ["every worker", "the scheduler"])
 def test_a_sweep_whose_cluster_is_gone_stops_with_one_line_saying_how_to_resume(small_dataset, tmp_path, kill):
     from distributed import Client

@@ -396,7 +396,20 @@ def fetch_result(fut, timeout: float):
     try:
         return fut.result(timeout=timeout)
     except TimeoutError:
+        logging.getLogger("asyncio").addFilter(_drop_orphaned_gathers)
         return None
+
+
+def _drop_orphaned_gathers(record: logging.LogRecord) -> bool:
+    """A filter of the asyncio logger: a gather cut short by ``fetch_result``'s bound leaves
+    distributed's per-key waiting tasks behind (its ``All`` watches them on an error, not on a
+    cancellation); they end with its internal ``AllExit`` once the client lets the runs go, and
+    asyncio would print each as "Task exception was never retrieved" with a traceback as the
+    command exits, after its one line. Those records only are dropped."""
+    from distributed.client import AllExit
+
+    exc = record.exc_info[1] if record.exc_info else None
+    return not isinstance(exc, AllExit)
 
 
 def no_worker_wait() -> float:
