@@ -11,8 +11,10 @@ setup:
 demo: setup
 	$(PY) -m team demo --out $(OUT)/demo
 
+# Three workers on the 2 cores: the networked team's tests wait on realtime robots for minutes
+# with a core mostly idle, which a third worker fills (docs/performance.md: 304.6 s against 365.1 s).
 test: setup lint
-	MUJOCO_GL=egl $(PY) -m pytest -n 2 --dist loadfile --no-loadscope-reorder
+	MUJOCO_GL=egl $(PY) -m pytest -n 3 --dist loadfile --no-loadscope-reorder
 
 # ruff (its rule set is pyproject.toml's [tool.ruff.lint]): part of make test, clean.
 lint: setup

@@ -1,7 +1,7 @@
 """Where the test suite's CPU goes: the per-test CPU seconds that ``pytest --cpu-times FILE``
 (tests/conftest.py) appended, summed per file, the costliest files and tests first.
 
-    MUJOCO_GL=egl .venv/bin/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder --cpu-times /tmp/cpu.jsonl
+    MUJOCO_GL=egl .venv/bin/python -m pytest -n 3 --dist loadfile --no-loadscope-reorder --cpu-times /tmp/cpu.jsonl
     .venv/bin/python benchmarks/suite_cpu.py /tmp/cpu.jsonl
 
 A test's CPU is its worker's own (user + system, every thread) and that of the child

@@ -48,10 +48,10 @@ for _name, _value in _avx2_kernels().items():
 ROOT = Path(__file__).resolve().parent.parent
 
 # The files that take longest, longest first (measured with ``--durations=0``, summed per file;
-# see docs/performance.md). ``make test`` gives each file whole to one of two workers
+# see docs/performance.md). ``make test`` gives each file whole to one of three workers
 # (``--dist loadfile``: a module's fixtures are made once) in the order collected
 # (``--no-loadscope-reorder``: xdist would otherwise order them by their number of tests);
-# the long ones first, so that no long file is left to start when the other worker is done.
+# the long ones first, so that no long file is left to start when the other workers are done.
 SLOW_FILES_FIRST = (
     "test_defaults_identical.py", "test_net.py", "test_net_security.py", "test_memory_cli.py",
     "test_dask_engine.py", "test_user_runs.py", "test_experiments.py", "test_cli_hostile.py",
