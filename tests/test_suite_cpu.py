@@ -40,3 +40,16 @@ def test_a_file_that_is_not_cpu_lines_gets_one_line(tmp_path):
     done = subprocess.run([sys.executable, str(SUMMARY), str(tmp_path / "missing")], capture_output=True,
                           text=True, timeout=60)
     assert done.returncode == 1 and "cannot read" in done.stderr, done.stderr
+
+
+def test_the_summary_piped_into_head_ends_without_a_traceback(tmp_path):
+    rows = tmp_path / "rows.jsonl"
+    rows.write_text("".join(json.dumps({"test": f"tests/f{k}.py::t", "worker": "gw0", "self": 1.0, "children": 0.0,
+                                        "wall": 1.0}) + "\n" for k in range(5000)))
+    proc = subprocess.Popen([sys.executable, str(SUMMARY), str(rows), "--top", "5000"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    first = proc.stdout.readline()       # `| head -1`: one line read, then the pipe is closed
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0 and first.startswith(b"5000 tests"), err
+    assert "Traceback" not in err, err
