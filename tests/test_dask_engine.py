@@ -332,6 +332,38 @@ def test_a_finished_run_whose_worker_died_before_its_result_was_fetched_is_not_w
             p.wait(timeout=30)
 
 
+def test_a_finished_run_whose_scheduler_died_before_its_result_was_fetched_is_one_line(tmp_path):
+    # Seen once in a suite run: the scheduler killed while a finished run's result was being
+    # fetched, and the sweep showed distributed's CommClosedError with its traceback.
+    from distributed import Client, wait
+
+    from team.experiments.engine import EngineError, fetch_result
+
+    address, sched, worker = _scheduler_and_worker(tmp_path)
+    client = None
+    try:
+        client = Client(address, timeout=DEADLINE)
+        client.wait_for_workers(1, timeout=DEADLINE)
+        done = client.submit(divmod, 9, 4, pure=False)
+        wait([done], timeout=DEADLINE)
+        sched.send_signal(signal.SIGKILL)
+        sched.wait(timeout=DEADLINE)
+        try:
+            value = fetch_result(done, 10.0, address, "run the same command")
+        except EngineError as exc:  # its connection closed, or the client cancelled its runs
+            assert f"the dask scheduler at {address} stopped" in str(exc), exc
+            assert str(exc).endswith("run the same command"), exc
+        else:
+            assert value is None  # or not fetched in time: the sweep then finds the scheduler gone
+    finally:
+        if client is not None:
+            client.close(timeout=5)
+        for p in (worker, sched):
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=30)
+
+
 def test_a_cut_short_fetch_leaves_no_never_retrieved_line_behind():
     # Seen once after the fix above: the sweep's one line, then asyncio's "Task exception was never
     # retrieved" for distributed's AllExit (the gather's waiting tasks, orphaned by the bound).
@@ -344,6 +376,8 @@ def test_a_cut_short_fetch_leaves_no_never_retrieved_line_behind():
     from team.experiments.engine import fetch_result
 
     class Unfetchable:  # a finished run whose result cannot be fetched in time, as a lost one
+        status = "finished"
+
         def result(self, timeout):
             raise TimeoutError
 

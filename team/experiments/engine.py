@@ -347,7 +347,7 @@ class DaskEngine:
                             self._scatter(datasets[path], shas[path])
                         submit(spec)
                         continue
-                    fetched = fetch_result(fut, GATHER_WAIT)  # a run's own error is raised here, with its traceback
+                    fetched = fetch_result(fut, GATHER_WAIT, where, resume)  # a run's own error: raised, with its traceback
                     if fetched is None:  # its data went with its worker: the scheduler runs it again
                         pending[fut] = spec
                         continue
@@ -387,17 +387,24 @@ class DaskEngine:
             [self._blobs[sha]] = self.client.scatter([dataset_files(ds)], broadcast=True, hash=False)
 
 
-def fetch_result(fut, timeout: float):
+def fetch_result(fut, timeout: float, where: str = "the LocalCluster", resume: str = "run the same command"):
     """The value of ``fut``, a run that finished on a worker, or None if it cannot be fetched
     within ``timeout`` seconds: its worker died after the run finished and before its result
     was fetched, and the scheduler has to run it again (``result()`` without a bound would
     wait for that for ever when no worker is left, and the sweep would never see it has
-    none). A run's own error is raised, with its traceback."""
+    none). A run's own error is raised, with its traceback; a scheduler (at ``where``) that
+    goes before or while the result comes is an EngineError ending with ``resume``."""
+    if fut.status == "error":
+        return fut.result()
     try:
         return fut.result(timeout=timeout)
     except TimeoutError:
         logging.getLogger("asyncio").addFilter(_drop_orphaned_gathers)
         return None
+    except OSError:  # distributed's CommClosedError: the connection the result came on is gone
+        raise EngineError(f"the dask scheduler at {where} stopped answering: {resume}") from None
+    except CancelledError:  # the client lost its scheduler since the run was seen done
+        raise EngineError(f"the dask scheduler at {where} stopped (its runs were cancelled): {resume}") from None
 
 
 def _drop_orphaned_gathers(record: logging.LogRecord) -> bool:
