@@ -4,6 +4,7 @@ the local engine, resuming, a scattered dataset, a worker killed mid-sweep, bad 
 
 The worker kill is the module's last test: it leaves one worker."""
 
+import contextlib
 import csv
 import json
 import os
@@ -298,19 +299,36 @@ def _scheduler_and_worker(tmp):
     return address, sched, worker
 
 
-def test_a_finished_run_whose_worker_died_before_its_result_was_fetched_is_not_waited_for(tmp_path):
-    # What hung a sweep whose only worker was killed (seen once in the suite): a run finished on the
-    # worker, the sweep saw it done, the worker died before the result was fetched, and result()
-    # waited for the scheduler to run it again, for ever, with no worker left.
-    from distributed import Client, wait
+@contextlib.contextmanager
+def _client_of_one_worker(tmp):
+    """A client of :func:`_scheduler_and_worker`'s cluster, its one worker up; on leaving, the
+    client closed and both processes ended by their pid."""
+    from distributed import Client
 
-    from team.experiments.engine import fetch_result
-
-    address, sched, worker = _scheduler_and_worker(tmp_path)
+    address, sched, worker = _scheduler_and_worker(tmp)
     client = None
     try:
         client = Client(address, timeout=DEADLINE)
         client.wait_for_workers(1, timeout=DEADLINE)
+        yield address, sched, worker, client
+    finally:
+        if client is not None:
+            client.close(timeout=5)
+        for p in (worker, sched):
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=30)
+
+
+def test_a_finished_run_whose_worker_died_before_its_result_was_fetched_is_not_waited_for(tmp_path):
+    # What hung a sweep whose only worker was killed (seen once in the suite): a run finished on the
+    # worker, the sweep saw it done, the worker died before the result was fetched, and result()
+    # waited for the scheduler to run it again, for ever, with no worker left.
+    from distributed import wait
+
+    from team.experiments.engine import fetch_result
+
+    with _client_of_one_worker(tmp_path) as (_, _, worker, client):
         kept, lost = client.submit(divmod, 7, 2, pure=False), client.submit(divmod, 9, 4, pure=False)
         wait([kept, lost], timeout=DEADLINE)
         assert fetch_result(kept, DEADLINE) == (3, 1)
@@ -323,27 +341,16 @@ def test_a_finished_run_whose_worker_died_before_its_result_was_fetched_is_not_w
         _until(lambda: not client.scheduler_info(n_workers=-1)["workers"], "the scheduler to drop its worker")
         assert lost.status == "lost"   # what result() without a bound waits on: the scheduler to run it again
         assert fetch_result(lost, 3.0) is None          # lost with its worker: no worker will bring it back
-    finally:
-        if client is not None:
-            client.close(timeout=5)
-        for p in (worker, sched):
-            if p.poll() is None:
-                p.kill()
-            p.wait(timeout=30)
 
 
 def test_a_finished_run_whose_scheduler_died_before_its_result_was_fetched_is_one_line(tmp_path):
     # Seen once in a suite run: the scheduler killed while a finished run's result was being
     # fetched, and the sweep showed distributed's CommClosedError with its traceback.
-    from distributed import Client, wait
+    from distributed import wait
 
     from team.experiments.engine import EngineError, fetch_result
 
-    address, sched, worker = _scheduler_and_worker(tmp_path)
-    client = None
-    try:
-        client = Client(address, timeout=DEADLINE)
-        client.wait_for_workers(1, timeout=DEADLINE)
+    with _client_of_one_worker(tmp_path) as (address, sched, _, client):
         done = client.submit(divmod, 9, 4, pure=False)
         wait([done], timeout=DEADLINE)
         sched.send_signal(signal.SIGKILL)
@@ -355,13 +362,6 @@ def test_a_finished_run_whose_scheduler_died_before_its_result_was_fetched_is_on
             assert str(exc).endswith("run the same command"), exc
         else:
             assert value is None  # or not fetched in time: the sweep then finds the scheduler gone
-    finally:
-        if client is not None:
-            client.close(timeout=5)
-        for p in (worker, sched):
-            if p.poll() is None:
-                p.kill()
-            p.wait(timeout=30)
 
 
 def test_a_cut_short_fetch_leaves_no_never_retrieved_line_behind():
